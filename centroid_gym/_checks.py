@@ -1,0 +1,96 @@
+"""Argument checks shared by the public functions.
+
+Every check raises ``ValueError`` or ``TypeError`` with a message that names the
+argument, the form that was expected and what was given. This module imports nothing
+from the rest of the package, so any module may use it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+#: Tolerance on ``sum(row) == 1`` for probability rows.
+PROB_ATOL = 1e-8
+
+
+def describe(x: Any) -> str:
+    """A short description of ``x`` for error messages."""
+    if isinstance(x, np.ndarray):
+        return f"array of shape {x.shape} and dtype {x.dtype}"
+    if hasattr(x, "shape") and hasattr(x, "dtype"):
+        return f"{type(x).__name__} of shape {x.shape} and dtype {x.dtype}"
+    text = repr(x)
+    return text if len(text) <= 60 else f"{type(x).__name__} {text[:57]}..."
+
+
+def as_float_array(x: Any, *, name: str, shape: tuple[int, ...] | None = None) -> np.ndarray:
+    """``x`` as a finite float64 array, checked against ``shape`` when given."""
+    try:
+        arr = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name} must be an array of numbers, got {describe(x)}") from exc
+    if shape is not None and arr.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        bad = np.argwhere(~np.isfinite(arr))[0]
+        raise ValueError(
+            f"{name} must be finite, got {arr[tuple(bad)]} at index {tuple(int(i) for i in bad)}"
+        )
+    return arr
+
+
+def check_probability_rows(rows: np.ndarray, *, name: str, what: str = "row") -> None:
+    """Check that each row of ``rows: (n, k)`` is a probability vector."""
+    if rows.size and rows.min() < 0:
+        bad = np.argwhere(rows < 0)[0]
+        raise ValueError(
+            f"{name} must be non-negative, got {rows[tuple(bad)]} at {what} {int(bad[0])}"
+        )
+    sums = rows.sum(axis=1)
+    off = np.flatnonzero(np.abs(sums - 1.0) > PROB_ATOL)
+    if off.size:
+        raise ValueError(
+            f"each {what} of {name} must sum to 1, but {what} {int(off[0])} sums to "
+            f"{sums[off[0]]:.12g}"
+        )
+
+
+def check_policy(policy: Any, n_states: int, n_actions: int, *, name: str = "policy") -> np.ndarray:
+    """``policy`` as a row-stochastic ``(S, A)`` float64 array."""
+    pi = as_float_array(policy, name=name, shape=(n_states, n_actions))
+    check_probability_rows(pi, name=name, what="state")
+    return pi
+
+
+def check_reward(reward: Any, n_states: int, n_actions: int, *, name: str = "reward") -> np.ndarray:
+    """``reward`` as a finite ``(S, A)`` float64 array."""
+    return as_float_array(reward, name=name, shape=(n_states, n_actions))
+
+
+def check_positive(value: Any, *, name: str) -> float:
+    """``value`` as a finite float > 0."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise TypeError(f"{name} must be a positive number, got {describe(value)}")
+    v = float(value)
+    if not np.isfinite(v) or v <= 0:
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    return v
+
+
+def check_int(value: Any, *, name: str, minimum: int | None = None) -> int:
+    """``value`` as an int, at least ``minimum`` when given."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise TypeError(f"{name} must be an integer, got {describe(value)}")
+    v = int(value)
+    if minimum is not None and v < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {v}")
+    return v
+
+
+def check_choice(value: Any, choices: tuple[str, ...], *, name: str) -> str:
+    """``value`` as one of ``choices`` (case-insensitive strings)."""
+    if not isinstance(value, str) or value.lower() not in choices:
+        raise ValueError(f"{name} must be one of {', '.join(map(repr, choices))}, got {value!r}")
+    return value.lower()

@@ -1,0 +1,133 @@
+"""Linear programs over occupancy measures.
+
+One builder, :func:`flow_constraints`, gives the Bellman flow constraints of the
+normalised occupancy ``d: (S*A,)`` of ``M = (S, A, mu0, P, gamma)``::
+
+    sum_a d(s, a) - gamma sum_{s', a'} P(s | s', a') d(s', a') = (1 - gamma) mu0(s),  d >= 0
+
+Constrained planning (maximise ``sum d r`` under ``sum d c <= (1 - gamma) k``) and the
+MIMIC baseline (minimise ``||d - d_E||_1``) are two objectives over it. Everything is
+built sparse and solved by HiGHS through :func:`scipy.optimize.linprog`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.optimize import linprog
+
+from centroid_gym._checks import check_reward
+from centroid_gym.mdp import TabularMDP
+
+__all__ = [
+    "constrained_plan",
+    "cost_constraint",
+    "flow_constraints",
+    "min_expected_cost",
+    "policy_from_occupancy",
+    "solve_lp",
+]
+
+
+def flow_constraints(mdp: TabularMDP) -> tuple[sp.csr_array, np.ndarray]:
+    """The flow constraints ``A_eq d = b_eq`` of the occupancy measures of ``mdp``.
+
+    Returns:
+        ``A_eq: (S, S*A)`` sparse, equal to ``E - gamma P^T`` with ``E[s, s*A + a] = 1``,
+        and ``b_eq: (S,)`` equal to ``(1 - gamma) mu0``.
+    """
+    S, A = mdp.n_states, mdp.n_actions
+    E = sp.csr_array(
+        (np.ones(S * A), (np.repeat(np.arange(S), A), np.arange(S * A))), shape=(S, S * A)
+    )
+    A_eq = (E - mdp.gamma * mdp.sparse_transitions().T).tocsr()
+    return A_eq, (1.0 - mdp.gamma) * np.asarray(mdp.initial)
+
+
+def cost_constraint(mdp: TabularMDP, cost: Any, budget: Any) -> tuple[np.ndarray, float]:
+    """The row ``a_ub d <= b_ub`` saying ``V^pi(mu0; c) <= budget``.
+
+    Costs on terminal states are zero (termination convention). Returns ``a_ub: (S*A,)``
+    and ``b_ub = (1 - gamma) budget``.
+    """
+    c = check_reward(cost, mdp.n_states, mdp.n_actions, name="cost")
+    if c.min() < 0:
+        raise ValueError(f"cost must be non-negative, got minimum {c.min():.6g}")
+    if isinstance(budget, bool) or not isinstance(budget, int | float | np.integer | np.floating):
+        raise TypeError(f"budget must be a number >= 0, got {budget!r}")
+    k = float(budget)
+    if not np.isfinite(k) or k < 0:
+        raise ValueError(f"budget must be a finite number >= 0, got {budget!r}")
+    c = np.where(mdp.terminal[:, None], 0.0, c)
+    return c.ravel(), (1.0 - mdp.gamma) * k
+
+
+def solve_lp(
+    objective: np.ndarray,
+    *,
+    A_eq: sp.csr_array,
+    b_eq: np.ndarray,
+    A_ub: sp.csr_array | None = None,
+    b_ub: np.ndarray | None = None,
+) -> np.ndarray | None:
+    """Minimise ``objective @ x`` under the constraints with ``x >= 0`` (HiGHS).
+
+    Returns the solution, or ``None`` if the program is infeasible.
+
+    Raises:
+        RuntimeError: if HiGHS fails for another reason (unbounded, numerical trouble).
+    """
+    res = linprog(
+        objective, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=(0, None), method="highs"
+    )
+    if res.status == 2:
+        return None
+    if res.status != 0:
+        raise RuntimeError(f"the occupancy LP failed: {res.message}")
+    return np.asarray(res.x)
+
+
+def policy_from_occupancy(d: np.ndarray) -> np.ndarray:
+    """``pi(a|s) = d(s, a) / sum_a d(s, a)`` for ``d: (S, A)``; uniform where the state
+    has no mass. Solver round-off below zero is treated as zero."""
+    d = np.clip(np.asarray(d, dtype=np.float64), 0.0, None)
+    mass = d.sum(axis=1, keepdims=True)
+    uniform = np.full_like(d, 1.0 / d.shape[1])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(mass > 0, d / np.where(mass > 0, mass, 1.0), uniform)
+
+
+def min_expected_cost(mdp: TabularMDP, cost: Any) -> float:
+    """The smallest ``V^pi(mu0; c)`` over all policies (to explain an infeasible budget)."""
+    a_ub, _ = cost_constraint(mdp, cost, 0.0)
+    A_eq, b_eq = flow_constraints(mdp)
+    x = solve_lp(a_ub, A_eq=A_eq, b_eq=b_eq)
+    assert x is not None  # the flow polytope is never empty
+    return float(a_ub @ x) / (1.0 - mdp.gamma)
+
+
+def constrained_plan(mdp: TabularMDP, reward: Any, cost: Any, budget: Any) -> np.ndarray:
+    """An optimal policy for ``reward`` among those with ``V^pi(mu0; cost) <= budget``.
+
+    Solves ``max sum d r  s.t.  flow constraints, sum d c <= (1 - gamma) budget`` and
+    returns ``pi: (S, A)``, possibly stochastic (a constrained MDP may need it).
+
+    Raises:
+        ValueError: if no policy meets the budget (the message gives the smallest
+            achievable expected cost).
+    """
+    r = check_reward(reward, mdp.n_states, mdp.n_actions)
+    a_ub, b_ub = cost_constraint(mdp, cost, budget)
+    A_eq, b_eq = flow_constraints(mdp)
+    r_eff = np.where(mdp.terminal[:, None], 0.0, r).ravel()
+    x = solve_lp(-r_eff, A_eq=A_eq, b_eq=b_eq, A_ub=sp.csr_array(a_ub[None, :]), b_ub=np.array([b_ub]))
+    if x is None:
+        best = min_expected_cost(mdp, cost)
+        raise ValueError(
+            f"budget {float(budget):.6g} is infeasible: no policy has an expected discounted "
+            f"cost below {best:.6g} from the start distribution"
+        )
+    return policy_from_occupancy(x.reshape(mdp.n_states, mdp.n_actions))
+

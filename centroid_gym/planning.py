@@ -1,0 +1,282 @@
+"""Planners on a :class:`~centroid_gym.TabularMDP`: value iteration (hard and soft),
+greedy and Boltzmann policies, exact policy evaluation, occupancy measures, the
+support of a policy, and :func:`plan` (value iteration, or the constrained LP).
+
+Every function works on dense and sparse transitions alike, vectorised over states;
+rewards and costs on terminal states count as zero (the termination convention of
+:mod:`centroid_gym.mdp`). Policies are row-stochastic ``(S, A)`` arrays everywhere.
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from centroid_gym._checks import check_int, check_policy, check_positive, check_reward
+from centroid_gym.lp import constrained_plan
+from centroid_gym.mdp import TabularMDP, reachable
+
+__all__ = [
+    "ConvergenceWarning",
+    "boltzmann_policy",
+    "greedy_policy",
+    "occupancy",
+    "plan",
+    "policy_evaluation",
+    "policy_transitions",
+    "soft_value_iteration",
+    "support",
+    "value_iteration",
+]
+
+#: Above this many states, policy evaluation and occupancy iterate instead of solving.
+DIRECT_SOLVE_MAX_STATES = 3000
+
+
+class ConvergenceWarning(UserWarning):
+    """An iterative planner stopped at ``max_iter`` before reaching its tolerance."""
+
+
+def _effective_reward(mdp: TabularMDP, reward: Any, name: str = "reward") -> np.ndarray:
+    r = check_reward(reward, mdp.n_states, mdp.n_actions, name=name)
+    if mdp.terminal.any():
+        r = np.where(mdp.terminal[:, None], 0.0, r)
+    return r
+
+
+def _iterate(mdp: TabularMDP, r: np.ndarray, backup: Any, tol: float, max_iter: int, what: str):
+    """Run ``V <- backup(r + gamma P V)`` until ``max|dV| <= tol * max(1, max|V|)``."""
+    V = np.zeros(mdp.n_states)
+    gamma = mdp.gamma
+    for _ in range(max_iter):
+        Q = r + gamma * mdp.expected_next(V)
+        V_new = backup(Q)
+        delta = np.abs(V_new - V).max()
+        V = V_new
+        if delta <= tol * max(1.0, np.abs(V).max()):
+            break
+    else:
+        warnings.warn(
+            f"{what} did not converge in max_iter={max_iter} sweeps (last change {delta:.3g}, "
+            f"tol={tol:g}); raise max_iter or tol",
+            ConvergenceWarning,
+            stacklevel=3,
+        )
+    return V, r + gamma * mdp.expected_next(V)
+
+
+def value_iteration(
+    mdp: TabularMDP, reward: Any, *, tol: float = 1e-10, max_iter: int = 100_000
+) -> tuple[np.ndarray, np.ndarray]:
+    """Optimal values by value iteration: ``V*(s) = max_a r(s,a) + gamma sum P V*``.
+
+    Stops when a sweep changes ``V`` by at most ``tol * max(1, max|V|)`` in sup-norm
+    (then ``V`` is within ``tol * gamma / (1 - gamma)`` of ``V*``, relatively).
+
+    Args:
+        mdp: the MDP.
+        reward: ``(S, A)``.
+        tol: stopping tolerance (relative to the scale of ``V``).
+        max_iter: sweeps before giving up with a :class:`ConvergenceWarning`.
+
+    Returns:
+        ``V: (S,)`` and ``Q: (S, A)``.
+    """
+    r = _effective_reward(mdp, reward)
+    tol = check_positive(tol, name="tol")
+    max_iter = check_int(max_iter, name="max_iter", minimum=1)
+    return _iterate(mdp, r, lambda Q: Q.max(axis=1), tol, max_iter, "value_iteration")
+
+
+def _soft_max(Q: np.ndarray, temperature: float) -> np.ndarray:
+    """``temperature * log sum_a exp(Q / temperature)``, stable at any temperature."""
+    m = Q.max(axis=1)
+    return m + temperature * np.log(np.exp((Q - m[:, None]) / temperature).sum(axis=1))
+
+
+def soft_value_iteration(
+    mdp: TabularMDP,
+    reward: Any,
+    *,
+    temperature: float,
+    tol: float = 1e-10,
+    max_iter: int = 100_000,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Soft-optimal (MCE) values ``V*_lambda`` and ``Q*_lambda``.
+
+    ``Q(s, a) = r(s, a) + gamma sum_s' P(s'|s,a) V(s')`` and
+    ``V(s) = lambda log sum_a exp(Q(s, a) / lambda)``, the fixed point of the
+    entropy-regularised Bellman equation of the paper's ``V^pi_lambda`` (eq. MCE); the
+    soft-optimal policy is ``exp((Q - V) / lambda)``. Log-sum-exp is shifted by the
+    maximum, so tiny and huge temperatures are safe.
+
+    Returns:
+        ``V: (S,)`` and ``Q: (S, A)``.
+    """
+    r = _effective_reward(mdp, reward)
+    lam = check_positive(temperature, name="temperature")
+    tol = check_positive(tol, name="tol")
+    max_iter = check_int(max_iter, name="max_iter", minimum=1)
+    if mdp.terminal.any():
+        # A terminal state earns nothing: no entropy bonus either (V = 0 there).
+        live = ~mdp.terminal
+
+        def backup(Q: np.ndarray) -> np.ndarray:
+            return np.where(live, _soft_max(Q, lam), 0.0)
+    else:
+
+        def backup(Q: np.ndarray) -> np.ndarray:
+            return _soft_max(Q, lam)
+
+    return _iterate(mdp, r, backup, tol, max_iter, "soft_value_iteration")
+
+
+def greedy_policy(Q: Any, *, atol: float = 1e-9) -> np.ndarray:
+    """The deterministic policy that picks ``argmax_a Q(s, a)``.
+
+    Ties (actions within ``atol`` of the maximum, to absorb round-off) go to the action
+    with the lowest index.
+
+    Args:
+        Q: ``(S, A)``.
+
+    Returns:
+        One-hot ``(S, A)`` policy.
+    """
+    Q = np.asarray(Q, dtype=np.float64)
+    if Q.ndim != 2 or Q.shape[1] < 1:
+        raise ValueError(f"Q must have shape (S, A), got shape {Q.shape}")
+    best = np.argmax(Q >= Q.max(axis=1, keepdims=True) - atol, axis=1)
+    pi = np.zeros_like(Q)
+    pi[np.arange(Q.shape[0]), best] = 1.0
+    return pi
+
+
+def boltzmann_policy(Q: Any, *, temperature: float) -> np.ndarray:
+    """``pi(a|s) = exp(Q(s, a) / beta) / sum_a' exp(Q(s, a') / beta)`` (eq. BIRL).
+
+    Args:
+        Q: ``(S, A)``.
+        temperature: ``beta > 0``.
+
+    Returns:
+        ``(S, A)`` policy.
+    """
+    Q = np.asarray(Q, dtype=np.float64)
+    if Q.ndim != 2:
+        raise ValueError(f"Q must have shape (S, A), got shape {Q.shape}")
+    beta = check_positive(temperature, name="temperature")
+    z = np.exp((Q - Q.max(axis=1, keepdims=True)) / beta)
+    return z / z.sum(axis=1, keepdims=True)
+
+
+def policy_transitions(mdp: TabularMDP, policy: np.ndarray) -> np.ndarray | sp.csr_array:
+    """``P_pi(s, s') = sum_a pi(a|s) P(s'|s, a)`` as an ``(S, S)`` matrix (sparse when
+    the MDP is). Only actions with ``pi(a|s) > 0`` contribute to the pattern."""
+    S, A = mdp.n_states, mdp.n_actions
+    if not mdp.is_sparse:
+        return np.einsum("sa,sat->st", policy, mdp.dense_transitions())
+    flat = policy.ravel()
+    live = np.flatnonzero(flat > 0)
+    D = sp.csr_array((flat[live], (live // A, live)), shape=(S, S * A))
+    return (D @ mdp.P).tocsr()
+
+
+def _solve(
+    mdp: TabularMDP, M: np.ndarray | sp.csr_array, rhs: np.ndarray, tol: float, max_iter: int
+) -> np.ndarray:
+    """Solve ``x = rhs + gamma M x``: directly for small S, by fixed point otherwise."""
+    S, gamma = mdp.n_states, mdp.gamma
+    if S <= DIRECT_SOLVE_MAX_STATES:
+        dense = M.toarray() if sp.issparse(M) else M
+        return np.linalg.solve(np.eye(S) - gamma * dense, rhs)
+    x = rhs.copy()
+    for _ in range(max_iter):
+        x_new = rhs + gamma * (M @ x)
+        delta = np.abs(x_new - x).max()
+        x = x_new
+        if delta <= tol * max(1.0, np.abs(x).max()):
+            return x
+    warnings.warn(
+        f"the iterative solve did not converge in max_iter={max_iter} sweeps",
+        ConvergenceWarning,
+        stacklevel=3,
+    )
+    return x
+
+
+def policy_evaluation(
+    mdp: TabularMDP, policy: Any, reward: Any, *, tol: float = 1e-10, max_iter: int = 100_000
+) -> np.ndarray:
+    """``V^pi: (S,)``, the solution of ``V = r_pi + gamma P_pi V``.
+
+    Exact linear solve for ``S <= 3000``; fixed-point iteration on the sparse ``P_pi``
+    beyond (stopping at a relative sup-norm change of ``tol``).
+    ``initial @ V == sum(occupancy(mdp, policy) * reward) / (1 - gamma)``.
+    """
+    pi = check_policy(policy, mdp.n_states, mdp.n_actions)
+    r = _effective_reward(mdp, reward)
+    r_pi = (pi * r).sum(axis=1)
+    return _solve(mdp, policy_transitions(mdp, pi), r_pi, tol, max_iter)
+
+
+def occupancy(mdp: TabularMDP, policy: Any, *, tol: float = 1e-12, max_iter: int = 100_000) -> np.ndarray:
+    """The normalised occupancy ``d(s, a) = (1 - gamma) sum_t gamma^t P(s_t = s, a_t = a)``.
+
+    Solves ``(I - gamma P_pi^T) d_s = (1 - gamma) mu0`` and returns
+    ``d(s, a) = d_s(s) pi(a|s)``, an ``(S, A)`` array summing to 1.
+    """
+    pi = check_policy(policy, mdp.n_states, mdp.n_actions)
+    M = policy_transitions(mdp, pi).T
+    M = M.tocsr() if sp.issparse(M) else M
+    d_s = _solve(mdp, M, (1.0 - mdp.gamma) * np.asarray(mdp.initial), tol, max_iter)
+    return np.clip(d_s, 0.0, None)[:, None] * pi
+
+
+def support(mdp: TabularMDP, policy: Any) -> np.ndarray:
+    """The states reachable from the start under ``policy``: ``S_{M,pi} = {s : d(s) > 0}``.
+
+    Computed by breadth-first search on the nonzero pattern of ``P_pi`` from the states
+    with ``mu0(s) > 0``, never by thresholding a float.
+
+    Returns:
+        ``(S,)`` bool.
+    """
+    pi = check_policy(policy, mdp.n_states, mdp.n_actions)
+    P_pi = sp.csr_array(policy_transitions(mdp, pi))
+    return reachable(P_pi, np.flatnonzero(np.asarray(mdp.initial) > 0))
+
+
+def plan(
+    mdp: TabularMDP,
+    reward: Any,
+    *,
+    cost: Any = None,
+    budget: float | None = None,
+    tol: float = 1e-10,
+) -> np.ndarray:
+    """An optimal policy for ``reward`` in ``mdp``, under a cost budget if one is given.
+
+    Without ``cost``: the greedy policy of :func:`value_iteration` (deterministic, ties
+    to the lowest action index). With ``cost: (S, A)`` and ``budget``: the optimal
+    policy among those with ``V^pi(mu0; cost) <= budget``, from the occupancy LP
+    (:func:`centroid_gym.lp.constrained_plan`), possibly stochastic. Hard constraints
+    ("forbidden cells") are ``cost = 1`` on those states and ``budget = 0``.
+
+    Returns:
+        ``(S, A)`` policy.
+
+    Raises:
+        ValueError: on a cost without a budget (or the reverse), or a budget no policy meets.
+    """
+    check_reward(reward, mdp.n_states, mdp.n_actions)
+    if (cost is None) != (budget is None):
+        given, missing = ("cost", "budget") if budget is None else ("budget", "cost")
+        raise ValueError(f"plan got a {given} without a {missing}: pass both cost= and budget=, or neither")
+    if cost is None:
+        _, Q = value_iteration(mdp, reward, tol=tol)
+        return greedy_policy(Q)
+    return constrained_plan(mdp, reward, cost, budget)
