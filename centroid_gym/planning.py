@@ -47,16 +47,28 @@ def _effective_reward(mdp: TabularMDP, reward: Any, name: str = "reward") -> np.
     return r
 
 
+def _row_max(Q: np.ndarray) -> np.ndarray:
+    """``Q.max(axis=1)`` for ``Q: (S, A)``, one column at a time: numpy's reduction over a
+    short contiguous last axis is about five times slower than ``A`` strided maxima."""
+    m = Q[:, 0].copy()
+    for a in range(1, Q.shape[1]):
+        np.maximum(m, Q[:, a], out=m)
+    return m
+
+
 def _iterate(mdp: TabularMDP, r: np.ndarray, backup: Any, tol: float, max_iter: int, what: str):
-    """Run ``V <- backup(r + gamma P V)`` until ``max|dV| <= tol * max(1, max|V|)``."""
+    """Run ``V <- backup(r + gamma P V)`` until ``V`` is within ``tol * max(1, max|V|)``
+    of the fixed point: a sweep changing ``V`` by ``delta`` leaves an error of at most
+    ``delta * gamma / (1 - gamma)`` (contraction)."""
     V = np.zeros(mdp.n_states)
     gamma = mdp.gamma
+    stop = tol * (1.0 - gamma) / max(gamma, 1e-300)
     for _ in range(max_iter):
         Q = r + gamma * mdp.expected_next(V)
         V_new = backup(Q)
         delta = np.abs(V_new - V).max()
         V = V_new
-        if delta <= tol * max(1.0, np.abs(V).max()):
+        if delta <= stop * max(1.0, np.abs(V).max()):
             break
     else:
         warnings.warn(
@@ -73,8 +85,9 @@ def value_iteration(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Optimal values by value iteration: ``V*(s) = max_a r(s,a) + gamma sum P V*``.
 
-    Stops when a sweep changes ``V`` by at most ``tol * max(1, max|V|)`` in sup-norm
-    (then ``V`` is within ``tol * gamma / (1 - gamma)`` of ``V*``, relatively).
+    Stops once ``V`` is provably within ``tol * max(1, max|V|)`` of ``V*`` in sup-norm
+    (a sweep that changes ``V`` by ``delta`` leaves an error of at most
+    ``delta * gamma / (1 - gamma)``).
 
     Args:
         mdp: the MDP.
@@ -88,13 +101,14 @@ def value_iteration(
     r = _effective_reward(mdp, reward)
     tol = check_positive(tol, name="tol")
     max_iter = check_int(max_iter, name="max_iter", minimum=1)
-    return _iterate(mdp, r, lambda Q: Q.max(axis=1), tol, max_iter, "value_iteration")
+    return _iterate(mdp, r, _row_max, tol, max_iter, "value_iteration")
 
 
 def _soft_max(Q: np.ndarray, temperature: float) -> np.ndarray:
     """``temperature * log sum_a exp(Q / temperature)``, stable at any temperature."""
-    m = Q.max(axis=1)
-    return m + temperature * np.log(np.exp((Q - m[:, None]) / temperature).sum(axis=1))
+    m = _row_max(Q)
+    # The row sum as a product with ones: far faster than .sum(axis=1) over short rows.
+    return m + temperature * np.log(np.exp((Q - m[:, None]) / temperature) @ np.ones(Q.shape[1]))
 
 
 def soft_value_iteration(
@@ -194,11 +208,12 @@ def _solve(
         dense = M.toarray() if sp.issparse(M) else M
         return np.linalg.solve(np.eye(S) - gamma * dense, rhs)
     x = rhs.copy()
+    stop = tol * (1.0 - gamma) / max(gamma, 1e-300)
     for _ in range(max_iter):
         x_new = rhs + gamma * (M @ x)
         delta = np.abs(x_new - x).max()
         x = x_new
-        if delta <= tol * max(1.0, np.abs(x).max()):
+        if delta <= stop * max(1.0, np.abs(x).max()):
             return x
     warnings.warn(
         f"the iterative solve did not converge in max_iter={max_iter} sweeps",
@@ -214,7 +229,7 @@ def policy_evaluation(
     """``V^pi: (S,)``, the solution of ``V = r_pi + gamma P_pi V``.
 
     Exact linear solve for ``S <= 3000``; fixed-point iteration on the sparse ``P_pi``
-    beyond (stopping at a relative sup-norm change of ``tol``).
+    beyond (stopping once within ``tol * max(1, max|V|)`` of the solution).
     ``initial @ V == sum(occupancy(mdp, policy) * reward) / (1 - gamma)``.
     """
     pi = check_policy(policy, mdp.n_states, mdp.n_actions)
