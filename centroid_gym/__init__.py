@@ -7,6 +7,21 @@ agents) with that reward in a changed environment.
 
 from importlib.metadata import PackageNotFoundError, version
 
+# Reward centroids, the reward wrapper and agents (agents, centroids, wrappers).
+from centroid_gym.agents import QLearning, sb3_policy_table, train_sb3
+
+# Expert demonstrations (behavior, data, recording, states): experts, datasets, recording.
+from centroid_gym.behavior import expert_policy
+from centroid_gym.centroids import (
+    Centroid,
+    estimate_centroid,
+    exact_centroid,
+    sample_bound,
+    transfer,
+    visit_probability,
+)
+from centroid_gym.data import DatasetError, Demonstrations
+
 # Foundation: the model and the planners.
 from centroid_gym.lp import constrained_plan, flow_constraints, policy_from_occupancy
 from centroid_gym.mdp import TabularMDP, TabularModel
@@ -22,6 +37,9 @@ from centroid_gym.planning import (
     support,
     value_iteration,
 )
+from centroid_gym.recording import ExpertRecorder, collect
+from centroid_gym.states import state_mapper
+from centroid_gym.wrappers import CentroidReward
 
 try:
     __version__ = version("centroid-gym")
@@ -29,12 +47,22 @@ except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.0.0"
 
 __all__ = [
+    "Centroid",
+    "CentroidReward",
     "ConvergenceWarning",
+    "DatasetError",
+    "Demonstrations",
+    "ExpertRecorder",
+    "QLearning",
     "TabularMDP",
     "TabularModel",
     "__version__",
     "boltzmann_policy",
+    "collect",
     "constrained_plan",
+    "estimate_centroid",
+    "exact_centroid",
+    "expert_policy",
     "flow_constraints",
     "greedy_policy",
     "occupancy",
@@ -42,7 +70,13 @@ __all__ = [
     "policy_evaluation",
     "policy_from_occupancy",
     "policy_transitions",
+    "sample_bound",
+    "sb3_policy_table",
     "soft_value_iteration",
+    "state_mapper",
     "support",
+    "train_sb3",
+    "transfer",
     "value_iteration",
+    "visit_probability",
 ]

@@ -1,4 +1,32 @@
 """Baselines the paper compares the centroid with; each returns a policy ``(S, A)`` on
-the target MDP (and the reward it planned with, where there is one)."""
+the target MDP (and the reward it planned with, where there is one).
 
-__all__: list[str] = []
+* :func:`mimic`: occupancy matching in L1 (appendix ``apx: match occupancy measure``).
+* :func:`bc_transfer`: the expert's policy played unchanged (appendix ``apx: BC policy``).
+* :func:`best_case`: one arbitrary feasible reward, planned (appendix ``apx: BC policy``).
+* :func:`policy_walk`: Bayesian IRL's posterior mean under the hypercube prior.
+* :func:`maxent_irl`: maximum (causal) entropy IRL.
+"""
+
+from centroid_gym.baselines._empirical import counts, empirical_occupancy, empirical_policy
+from centroid_gym.baselines.bc import BCResult, bc_transfer
+from centroid_gym.baselines.best_case import BestCaseResult, best_case
+from centroid_gym.baselines.maxent import MaxEntResult, maxent_irl
+from centroid_gym.baselines.mimic import MimicResult, mimic
+from centroid_gym.baselines.policy_walk import PolicyWalkResult, policy_walk
+
+__all__ = [
+    "BCResult",
+    "BestCaseResult",
+    "MaxEntResult",
+    "MimicResult",
+    "PolicyWalkResult",
+    "bc_transfer",
+    "best_case",
+    "counts",
+    "empirical_occupancy",
+    "empirical_policy",
+    "maxent_irl",
+    "mimic",
+    "policy_walk",
+]

@@ -1,0 +1,704 @@
+"""Speed of the planners: value iteration against two peers, memory at S = 10^6, the
+constrained occupancy LP on the paper's grid.
+
+    .venv/bin/python benchmarks/bench_planning.py           # full run (most of it is the peers)
+    .venv/bin/python benchmarks/bench_planning.py --quick   # small sizes, seconds
+
+Writes ``benchmarks/results/planning.md`` and ``planning.png`` and prints the tables.
+
+How the comparison is made fair:
+
+* The MDP: ``S`` states, ``A = 5`` actions, 4 random successors per pair with random
+  probabilities, ``gamma = 0.95``, reward ``U[0, 1]`` on ``(s, a)``, the same arrays for
+  every solver (the parent builds them once and hands them to the peers' child
+  processes through a file).
+* Stopping tolerances are matched on the per-sweep change: ``value_iteration(tol=1e-8)``
+  stops when ``max|V_new - V| <= tol (1 - gamma) / gamma * max(1, max|V|)`` (which proves
+  ``|V - V*| <= tol * max(1, max|V|)``). bettermdptools stops when
+  ``max|V_new - V| < theta``: it gets ``theta`` equal to that same number (the identical
+  rule). mdptoolbox stops when the *span* ``max - min`` of ``V_new - V`` falls below
+  ``epsilon (1 - gamma) / gamma``: it gets ``epsilon = tol * max(1, max|V*|)``, so its
+  threshold is the same number, on its own (weaker) seminorm. The table reports the
+  sweeps each took, each solver's actual error ``max|V - V*|`` against a reference
+  solved to ``tol = 1e-12``, and whether the greedy policies agree state by state.
+* mdptoolbox-hiive's ``ValueIteration(..., skip_check=True)`` computes Puterman's bound
+  on the number of iterations in its constructor (a loop over states that extracts one
+  column per action); that is part of what calling it costs, so its time is given split
+  into construction and run, and the ratio is given both end to end (its construction
+  and run against our model construction and value iteration) and for the solve alone.
+  It gets per-action CSC matrices, its faster input format (the full run also times CSR).
+* bettermdptools 0.9 needs numpy < 2 and gymnasium < 1.4, so it runs in a venv of its
+  own under ``benchmarks/.cache/`` (created on first use) in a child process; its
+  ``P[s][a] = [(prob, next, reward, done), ...]`` dict is built outside the timing, and it
+  computes in float64 (``dtype=np.float64``; its default float32 cannot reach the tolerance).
+* Times are medians of back-to-back repeats for our solver; each peer run is one run
+  (too slow to repeat) and so are the large-size runs. The machine is shared, so the
+  ratios, measured back to back in one run, are the figures to read.
+* Peak memory is the child process's own ``ru_maxrss`` (whole process, interpreter and
+  imports included; the import-only baseline is measured the same way).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _timing import (
+    CACHE_DIR,
+    RESULTS_DIR,
+    fmt_bytes,
+    fmt_seconds,
+    format_table,
+    median_time,
+    run_child,
+    save_figure,
+    write_markdown,
+)
+
+N_ACTIONS = 5
+N_SUCCESSORS = 4
+GAMMA = 0.95
+TOL = 1e-8
+REFERENCE_TOL = 1e-12
+SEED = 0
+MEMORY_LIMIT = 4 * 2**30
+LP_LIMIT_SECONDS = 0.5
+BETTERMDPTOOLS_PINS = ["bettermdptools==0.9.0", "numpy<2", "gymnasium<1.4"]
+BETTERMDPTOOLS_VENV = CACHE_DIR / "bettermdptools-venv"
+
+
+# -- the problems ---------------------------------------------------------------------
+def random_sparse_mdp(n_states: int, *, seed: int) -> dict[str, np.ndarray]:
+    """CSR arrays of a random MDP, ``(S*A, S)`` with row ``s*A + a``, and ``reward: (S, A)``.
+
+    Built directly in CSR form (no COO detour) so that S = 10^6 stays small in memory.
+    """
+    rng = np.random.default_rng(seed)
+    n_rows = n_states * N_ACTIONS
+    indices = rng.integers(0, n_states, size=n_rows * N_SUCCESSORS, dtype=np.int64).astype(np.int32)
+    data = rng.random(n_rows * N_SUCCESSORS)
+    data /= np.add.reduceat(data, np.arange(0, data.size, N_SUCCESSORS)).repeat(N_SUCCESSORS)
+    indptr = np.arange(0, data.size + 1, N_SUCCESSORS, dtype=np.int32)
+    reward = rng.random((n_states, N_ACTIONS))
+    return {"indptr": indptr, "indices": indices, "data": data, "reward": reward}
+
+
+def build_mdp(arrays: dict[str, np.ndarray]) -> Any:
+    """The ``TabularMDP`` of :func:`random_sparse_mdp`'s arrays (uniform start)."""
+    import scipy.sparse as sp
+
+    import centroid_gym as cg
+
+    n_states = arrays["reward"].shape[0]
+    P = sp.csr_array(
+        (arrays["data"], arrays["indices"], arrays["indptr"]), shape=(n_states * N_ACTIONS, n_states)
+    )
+    return cg.TabularMDP(P, np.full(n_states, 1.0 / n_states), GAMMA)
+
+
+def grid_problem(side: int) -> tuple[Any, np.ndarray, np.ndarray]:
+    """The paper's grid: ``side x side`` cells, actions left/right/up/down/stay, moves
+    deterministic, walls at the border; start in the bottom-left corner, reward 1 in the
+    bottom-right corner, and a forbidden wall (cost 1) down the middle column with a
+    two-cell gap at the top, so that the constraint forces a detour.
+    Returns ``(mdp, reward, cost)``."""
+    import scipy.sparse as sp
+
+    import centroid_gym as cg
+
+    S = side * side
+    row, col = np.divmod(np.arange(S), side)
+    moves = np.array([(0, -1), (0, 1), (-1, 0), (1, 0), (0, 0)])
+    next_row = np.clip(row[:, None] + moves[:, 0], 0, side - 1)
+    next_col = np.clip(col[:, None] + moves[:, 1], 0, side - 1)
+    successor = (next_row * side + next_col).ravel()  # (S*A,), row s*A + a
+    P = sp.csr_array(
+        (np.ones(S * N_ACTIONS), successor, np.arange(S * N_ACTIONS + 1)), shape=(S * N_ACTIONS, S)
+    )
+    mdp = cg.TabularMDP(P, np.eye(1, S, (side - 1) * side).ravel(), GAMMA)
+    reward = np.zeros((S, N_ACTIONS))
+    reward[S - 1] = 1.0
+    forbidden = (col == side // 2) & (row >= 2)
+    cost = np.repeat(forbidden[:, None].astype(np.float64), N_ACTIONS, axis=1)
+    return mdp, reward, cost
+
+
+# -- our side -------------------------------------------------------------------------
+def solve_ours(arrays: dict[str, np.ndarray], *, repeats: int) -> dict[str, Any]:
+    """Median times of building the model and of value iteration, with the results."""
+    import centroid_gym as cg
+
+    build_s, mdp = median_time(lambda: build_mdp(arrays), repeats=repeats)
+    vi_s, (V, Q) = median_time(lambda: cg.value_iteration(mdp, arrays["reward"], tol=TOL), repeats=repeats)
+    V_ref, _ = cg.value_iteration(mdp, arrays["reward"], tol=REFERENCE_TOL)
+    return {
+        "build_s": build_s,
+        "vi_s": vi_s,
+        "V": V,
+        "policy": cg.greedy_policy(Q).argmax(axis=1),
+        "V_ref": V_ref,
+        "scale": max(1.0, float(np.abs(V_ref).max())),
+    }
+
+
+def sweeps_of(arrays: dict[str, np.ndarray], V_ref: np.ndarray, threshold: float) -> int:
+    """Sweeps plain value iteration from zero takes to change ``V`` by at most
+    ``threshold`` in sup-norm (counts ours: the same rule ``value_iteration`` applies)."""
+    mdp = build_mdp(arrays)
+    r = arrays["reward"]
+    V = np.zeros(mdp.n_states)
+    for sweep in range(1, 100_000):
+        V_new = (r + GAMMA * mdp.expected_next(V)).max(axis=1)
+        delta = np.abs(V_new - V).max()
+        V = V_new
+        if delta <= threshold * max(1.0, np.abs(V).max()):
+            return sweep
+    raise RuntimeError("value iteration did not converge")
+
+
+# -- children (run in their own processes) ----------------------------------------------
+def child_toolbox(data: Path, out: Path, epsilon: float, fmt: str) -> dict[str, Any]:
+    """mdptoolbox-hiive's ValueIteration on the saved arrays."""
+    import time
+
+    import scipy.sparse as sp
+    from hiive.mdptoolbox.mdp import ValueIteration
+
+    arrays = dict(np.load(data))
+    S = arrays["reward"].shape[0]
+    P = sp.csr_matrix((arrays["data"], arrays["indices"], arrays["indptr"]), shape=(S * N_ACTIONS, S))
+    kind = sp.csc_matrix if fmt == "csc" else sp.csr_matrix
+    per_action = [kind(P[a::N_ACTIONS]) for a in range(N_ACTIONS)]  # (S, S) each
+    start = time.perf_counter()
+    vi = ValueIteration(per_action, arrays["reward"], GAMMA, epsilon=epsilon, skip_check=True)
+    construct_s = time.perf_counter() - start
+    start = time.perf_counter()
+    vi.run()
+    run_s = time.perf_counter() - start
+    np.savez(out, V=np.asarray(vi.V, dtype=np.float64), policy=np.asarray(vi.policy, dtype=np.int64))
+    return {"construct_s": construct_s, "run_s": run_s, "sweeps": int(vi.iter)}
+
+
+def child_bettermdptools(data: Path, out: Path, theta: float, n_iters: int) -> dict[str, Any]:
+    """bettermdptools' value iteration (the loop version and the vectorised one)."""
+    import time
+
+    from bettermdptools.algorithms.planner import Planner
+
+    arrays = dict(np.load(data))
+    S = arrays["reward"].shape[0]
+    indptr, indices, probs, reward = arrays["indptr"], arrays["indices"], arrays["data"], arrays["reward"]
+    P = {
+        s: {
+            a: [
+                (float(probs[k]), int(indices[k]), float(reward[s, a]), False)
+                for k in range(indptr[s * N_ACTIONS + a], indptr[s * N_ACTIONS + a + 1])
+            ]
+            for a in range(N_ACTIONS)
+        }
+        for s in range(S)
+    }
+    planner = Planner(P)
+    result: dict[str, Any] = {}
+    saved = {}
+    for name in ("value_iteration", "value_iteration_vectorized"):
+        start = time.perf_counter()
+        V, V_track, pi = getattr(planner, name)(gamma=GAMMA, n_iters=n_iters, theta=theta, dtype=np.float64)
+        result[f"{name}_s"] = time.perf_counter() - start
+        # V_track holds every sweep's V, zero rows after the last one.
+        result[f"{name}_sweeps"] = int(np.flatnonzero(np.abs(V_track).sum(axis=1) > 0).max())
+        saved[f"{name}_V"] = np.asarray(V, dtype=np.float64)
+        saved[f"{name}_policy"] = np.array([pi[s] for s in range(S)], dtype=np.int64)
+    np.savez(out, **saved)
+    return result
+
+
+def child_large(n_states: int) -> dict[str, Any]:
+    """Generate, build and solve one large MDP; the parent reads this process's peak RSS."""
+    import time
+
+    import centroid_gym as cg
+
+    start = time.perf_counter()
+    arrays = random_sparse_mdp(n_states, seed=SEED)
+    generate_s = time.perf_counter() - start
+    start = time.perf_counter()
+    mdp = build_mdp(arrays)
+    del arrays["data"], arrays["indices"], arrays["indptr"]  # the model holds its own copy
+    build_s = time.perf_counter() - start
+    start = time.perf_counter()
+    V, Q = cg.value_iteration(mdp, arrays["reward"], tol=TOL)
+    vi_s = time.perf_counter() - start
+    # A wrong solver fails this: the Bellman residual must be within the tolerance.
+    residual = float(np.abs(Q.max(axis=1) - V).max())
+    return {
+        "generate_s": generate_s,
+        "build_s": build_s,
+        "vi_s": vi_s,
+        "residual": residual,
+        "scale": float(np.abs(V).max()),
+    }
+
+
+def child_baseline() -> dict[str, Any]:
+    """Import what :func:`child_large` imports and nothing more (baseline memory)."""
+    import scipy.sparse  # noqa: F401
+
+    import centroid_gym  # noqa: F401
+
+    return {}
+
+
+def run_child_json(argv: list[str], *, timeout: float | None) -> tuple[dict[str, Any] | None, Any]:
+    """Run a child that prints one JSON object last; return it (None on failure) and the run."""
+    run = run_child(argv, timeout=timeout)
+    if run.timed_out or run.returncode != 0:
+        return None, run
+    return json.loads(run.stdout.strip().splitlines()[-1]), run
+
+
+def child_failure(run: Any) -> str:
+    """A short reason a child gave no result."""
+    if run.timed_out:
+        return f"not finished in {run.seconds:.0f} s (killed)"
+    tail = (run.stderr.strip().splitlines() or ["no output"])[-1]
+    return f"failed (exit {run.returncode}): {tail[:120]}"
+
+
+# -- the peers' environments -----------------------------------------------------------
+def bettermdptools_python() -> tuple[Path | None, str]:
+    """The interpreter of the bettermdptools venv (created on first use), or why not."""
+    python = BETTERMDPTOOLS_VENV / "bin" / "python"
+    check = [str(python), "-c", "import bettermdptools, numpy; print(numpy.__version__)"]
+    if python.exists() and subprocess.run(check, capture_output=True).returncode == 0:
+        return python, "existing venv"
+    print(f"creating {BETTERMDPTOOLS_VENV} for bettermdptools (once) ...", flush=True)
+    made = subprocess.run(
+        [sys.executable, "-m", "venv", "--clear", str(BETTERMDPTOOLS_VENV)], capture_output=True
+    )
+    if made.returncode == 0:
+        made = subprocess.run(
+            [str(python), "-m", "pip", "install", "--quiet", *BETTERMDPTOOLS_PINS], capture_output=True
+        )
+    if made.returncode != 0 or subprocess.run(check, capture_output=True).returncode != 0:
+        tail = made.stderr.decode(errors="replace").strip().splitlines()[-1:] or ["?"]
+        return None, f"could not install {' '.join(BETTERMDPTOOLS_PINS)}: {tail[0][:120]}"
+    return python, "venv created"
+
+
+def have_toolbox() -> bool:
+    """Whether mdptoolbox-hiive (the ``bench`` extra) is installed here."""
+    try:
+        import hiive.mdptoolbox.mdp  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+# -- sections ---------------------------------------------------------------------------
+def error(V: np.ndarray, V_ref: np.ndarray) -> str:
+    """``max|V - V*|``, and the error up to a constant shift when that is much smaller
+    (a span stopping rule only pins ``V`` down up to a constant)."""
+    diff = V - V_ref
+    full, shifted = float(np.abs(diff).max()), float(diff.max() - diff.min()) / 2
+    return f"{full:.1e}" if shifted > full / 10 else f"{full:.1e} ({shifted:.1e} up to a constant)"
+
+
+def agree(policy: np.ndarray, other: np.ndarray) -> str:
+    """``yes`` or how many states differ."""
+    differ = int((np.asarray(policy) != np.asarray(other)).sum())
+    return "yes" if differ == 0 else f"no ({differ} states differ)"
+
+
+def vs_toolbox(sizes: list[int], formats: dict[int, list[str]], *, repeats: int, timeout: float):
+    headers = [
+        "S",
+        "solver",
+        "build / construct",
+        "solve / run",
+        "total",
+        "sweeps",
+        "max|V - V*|",
+        "same greedy policy",
+        "speed-up total",
+        "speed-up solve",
+    ]
+    rows, plot = [], []
+    for S in sizes:
+        arrays = random_sparse_mdp(S, seed=SEED)
+        ours = solve_ours(arrays, repeats=repeats)
+        sweeps = sweeps_of(arrays, ours["V_ref"], TOL * (1 - GAMMA) / GAMMA)
+        ours_total = ours["build_s"] + ours["vi_s"]
+        rows.append(
+            [
+                S,
+                "centroid_gym.value_iteration",
+                fmt_seconds(ours["build_s"]),
+                fmt_seconds(ours["vi_s"]),
+                fmt_seconds(ours_total),
+                sweeps,
+                error(ours["V"], ours["V_ref"]),
+                agree(ours["policy"], ours["policy"]),
+                "1",
+                "1",
+            ]
+        )
+        plot.append((S, "centroid-gym value_iteration", ours["vi_s"]))
+        data = CACHE_DIR / f"mdp_{S}.npz"
+        data.parent.mkdir(parents=True, exist_ok=True)
+        np.savez(data, **arrays)
+        for fmt in formats.get(S, ["csc"]):
+            out = CACHE_DIR / f"toolbox_{S}_{fmt}.npz"
+            res, run = run_child_json(
+                [
+                    sys.executable,
+                    __file__,
+                    "--child",
+                    "toolbox",
+                    "--data",
+                    str(data),
+                    "--out",
+                    str(out),
+                    "--epsilon",
+                    repr(TOL * ours["scale"]),
+                    "--format",
+                    fmt,
+                ],
+                timeout=timeout,
+            )
+            name = f"mdptoolbox-hiive ValueIteration ({fmt.upper()} input)"
+            if res is None:
+                rows.append(
+                    [
+                        S,
+                        name,
+                        child_failure(run),
+                        "-",
+                        f"> {run.seconds:.0f} s" if run.timed_out else "-",
+                        "-",
+                        "-",
+                        "-",
+                        f">= {run.seconds / ours_total:.0f}" if run.timed_out else "-",
+                        "-",
+                    ]
+                )
+                continue
+            got = np.load(out)
+            total = res["construct_s"] + res["run_s"]
+            rows.append(
+                [
+                    S,
+                    name,
+                    fmt_seconds(res["construct_s"]),
+                    fmt_seconds(res["run_s"]),
+                    fmt_seconds(total),
+                    res["sweeps"],
+                    error(got["V"], ours["V_ref"]),
+                    agree(got["policy"], ours["policy"]),
+                    f"{total / ours_total:.0f}",
+                    f"{res['run_s'] / ours['vi_s']:.2f}",
+                ]
+            )
+            plot.append((S, f"mdptoolbox-hiive, {fmt.upper()} (construction + run)", total))
+        data.unlink()
+    return headers, rows, plot
+
+
+def vs_bettermdptools(size: int, *, repeats: int, timeout: float):
+    headers = ["S", "solver", "solve", "sweeps", "max|V - V*|", "same greedy policy", "speed-up"]
+    arrays = random_sparse_mdp(size, seed=SEED)
+    ours = solve_ours(arrays, repeats=repeats)
+    sweeps = sweeps_of(arrays, ours["V_ref"], TOL * (1 - GAMMA) / GAMMA)
+    rows = [
+        [
+            size,
+            "centroid_gym.value_iteration",
+            fmt_seconds(ours["vi_s"]),
+            sweeps,
+            error(ours["V"], ours["V_ref"]),
+            "yes",
+            "1",
+        ]
+    ]
+    plot = [(size, "centroid-gym value_iteration", ours["vi_s"])]
+    python, how = bettermdptools_python()
+    if python is None:
+        rows.append([size, "bettermdptools", how, "-", "-", "-", "-"])
+        return headers, rows, plot, how
+    data, out = CACHE_DIR / f"mdp_{size}.npz", CACHE_DIR / f"bettermdptools_{size}.npz"
+    np.savez(data, **arrays)
+    theta = TOL * (1 - GAMMA) / GAMMA * ours["scale"]
+    res, run = run_child_json(
+        [
+            str(python),
+            __file__,
+            "--child",
+            "bettermdptools",
+            "--data",
+            str(data),
+            "--out",
+            str(out),
+            "--theta",
+            repr(theta),
+            "--n-iters",
+            str(sweeps + 200),
+        ],
+        timeout=timeout,
+    )
+    data.unlink()
+    if res is None:
+        rows.append([size, "bettermdptools", child_failure(run), "-", "-", "-", "-"])
+        return headers, rows, plot, how
+    got = np.load(out)
+    for name in ("value_iteration", "value_iteration_vectorized"):
+        t = res[f"{name}_s"]
+        rows.append(
+            [
+                size,
+                f"bettermdptools Planner.{name} (own venv)",
+                fmt_seconds(t),
+                res[f"{name}_sweeps"],
+                error(got[f"{name}_V"], ours["V_ref"]),
+                agree(got[f"{name}_policy"], ours["policy"]),
+                f"{t / ours['vi_s']:.0f}",
+            ]
+        )
+        plot.append((size, f"bettermdptools Planner.{name}", t))
+    return headers, rows, plot, how
+
+
+def large(size: int, *, timeout: float):
+    headers = [
+        "S",
+        "nonzeros",
+        "generate",
+        "build model",
+        "value iteration",
+        "Bellman residual",
+        "peak memory (process)",
+        "within 4 GiB",
+    ]
+    base, base_run = run_child_json([sys.executable, __file__, "--child", "baseline"], timeout=timeout)
+    res, run = run_child_json(
+        [sys.executable, __file__, "--child", "large", "--size", str(size)], timeout=timeout
+    )
+    nnz = size * N_ACTIONS * N_SUCCESSORS
+    if res is None:
+        return headers, [[size, nnz, child_failure(run), "-", "-", "-", "-", "-"]], None
+    rows = [
+        [
+            size,
+            f"{nnz:.1e}",
+            fmt_seconds(res["generate_s"]),
+            fmt_seconds(res["build_s"]),
+            fmt_seconds(res["vi_s"]),
+            f"{res['residual']:.1e} (scale {res['scale']:.1f})",
+            fmt_bytes(run.peak_rss_bytes),
+            "yes" if run.peak_rss_bytes <= MEMORY_LIMIT else "NO",
+        ]
+    ]
+    note = (
+        f"import-only baseline of the same process: {fmt_bytes(base_run.peak_rss_bytes)}"
+        if base is not None
+        else ""
+    )
+    return headers, rows, (res, run.peak_rss_bytes, note)
+
+
+def lp_section(sides: list[int], *, repeats: int):
+    import centroid_gym as cg
+
+    headers = [
+        "grid",
+        "S",
+        "S*A",
+        "plan(cost=, budget=0)",
+        "under 0.5 s",
+        "occupancy on forbidden cells",
+        "V(mu0) constrained",
+        "V(mu0) unconstrained",
+    ]
+    rows, plot = [], []
+    for side in sides:
+        mdp, reward, cost = grid_problem(side)
+
+        def solve(mdp=mdp, reward=reward, cost=cost):
+            return cg.plan(mdp, reward, cost=cost, budget=0.0)
+
+        seconds, pi = median_time(solve, repeats=repeats)
+        d = cg.occupancy(mdp, pi)
+        free = cg.plan(mdp, reward)
+        value = float(np.sum(d * reward) / (1 - GAMMA))
+        value_free = float(np.sum(cg.occupancy(mdp, free) * reward) / (1 - GAMMA))
+        rows.append(
+            [
+                f"{side}x{side}",
+                mdp.n_states,
+                mdp.n_states * N_ACTIONS,
+                fmt_seconds(seconds),
+                ("yes" if seconds < LP_LIMIT_SECONDS else "no") if side == 10 else "-",
+                f"{float(d[cost[:, 0] > 0].sum()):.1e}",
+                f"{value:.4f}",
+                f"{value_free:.4f}",
+            ]
+        )
+        plot.append((f"{side}x{side}", seconds))
+    return headers, rows, plot
+
+
+# -- the figure ---------------------------------------------------------------------------
+def figure(vi_points: list[tuple[int, str, float]], lp_points: list[tuple[str, float]], path: Path) -> None:
+    """Time against S per solver (log-log), and the LP times."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4), gridspec_kw={"width_ratios": [2, 1]})
+    series: dict[str, dict[int, float]] = {}
+    for size, name, seconds in vi_points:
+        series.setdefault(name, {}).setdefault(size, seconds)  # first measurement of a size wins
+    for name, points in series.items():
+        sizes = sorted(points)
+        ax.plot(sizes, [points[s] for s in sizes], marker="o", label=name)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("S (states)")
+    ax.set_ylabel("seconds")
+    ax.set_title(f"value iteration: A = {N_ACTIONS}, {N_SUCCESSORS} successors, gamma = {GAMMA}, tol {TOL:g}")
+    ax.grid(True, which="major", alpha=0.3)
+    ax.legend(fontsize=8)
+    bx.bar([g for g, _ in lp_points], [t for _, t in lp_points], color="tab:green")
+    bx.axhline(LP_LIMIT_SECONDS, color="gray", linestyle="--", linewidth=1, label="0.5 s")
+    bx.set_yscale("log")
+    bx.set_title("constrained occupancy LP (HiGHS)")
+    bx.set_ylabel("seconds")
+    bx.legend(fontsize=8)
+    save_figure(fig, path)
+    plt.close(fig)
+
+
+# -- main ---------------------------------------------------------------------------------
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true", help="small sizes, a few seconds")
+    parser.add_argument(
+        "--peer-timeout", type=float, default=3600.0, help="seconds before a peer run is killed"
+    )
+    parser.add_argument(
+        "--child", choices=["toolbox", "bettermdptools", "large", "baseline"], help=argparse.SUPPRESS
+    )
+    parser.add_argument("--data", type=Path, help=argparse.SUPPRESS)
+    parser.add_argument("--out", type=Path, help=argparse.SUPPRESS)
+    parser.add_argument("--epsilon", type=float, help=argparse.SUPPRESS)
+    parser.add_argument("--theta", type=float, help=argparse.SUPPRESS)
+    parser.add_argument("--n-iters", type=int, help=argparse.SUPPRESS)
+    parser.add_argument("--format", choices=["csr", "csc"], default="csc", help=argparse.SUPPRESS)
+    parser.add_argument("--size", type=int, help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+
+    if args.child is not None:
+        if args.child == "toolbox":
+            result = child_toolbox(args.data, args.out, args.epsilon, args.format)
+        elif args.child == "bettermdptools":
+            result = child_bettermdptools(args.data, args.out, args.theta, args.n_iters)
+        elif args.child == "large":
+            result = child_large(args.size)
+        else:
+            result = child_baseline()
+        print(json.dumps(result))
+        return 0
+
+    if args.quick:
+        toolbox_sizes, toolbox_formats, better_size, large_size, lp_sides, repeats = (
+            [2_000],
+            {},
+            200,
+            20_000,
+            [10, 30],
+            3,
+        )
+    else:
+        toolbox_sizes, toolbox_formats = [10_000, 100_000], {10_000: ["csr", "csc"]}
+        better_size, large_size, lp_sides, repeats = 10_000, 1_000_000, [10, 100], 5
+
+    sections: list[tuple[str, str]] = []
+    vi_points: list[tuple[int, str, float]] = []
+
+    def show(heading: str, body: str) -> None:
+        print(f"\n## {heading}\n\n{body}", flush=True)
+        sections.append((heading, body))
+
+    if have_toolbox():
+        headers, rows, plot = vs_toolbox(
+            toolbox_sizes, toolbox_formats, repeats=repeats, timeout=args.peer_timeout
+        )
+        vi_points += plot
+        show(
+            "Value iteration against mdptoolbox-hiive",
+            format_table(headers, rows) + "\n\n"
+            "speed-up = its time / ours (total: its construction + run against our model build + value "
+            "iteration; solve: its run() against our value_iteration). Its constructor computes Puterman's "
+            "iteration bound, a loop over states; its span stopping rule needs fewer sweeps than our "
+            "sup-norm "
+            "rule, which is why its run alone can be faster.",
+        )
+    else:
+        show(
+            "Value iteration against mdptoolbox-hiive",
+            "not run: mdptoolbox-hiive is not installed (`pip install -e '.[bench]'`)",
+        )
+
+    headers, rows, plot, how = vs_bettermdptools(better_size, repeats=repeats, timeout=args.peer_timeout)
+    vi_points += plot
+    show(
+        "Value iteration against bettermdptools",
+        format_table(headers, rows) + "\n\n"
+        f"bettermdptools 0.9.0 runs in a venv of its own ({' '.join(BETTERMDPTOOLS_PINS)}; {how}) under "
+        "benchmarks/.cache/, in a child process; its P dict is built outside the timing; "
+        "speed-up = its time / ours.",
+    )
+
+    headers, rows, extra = large(large_size, timeout=args.peer_timeout)
+    note = f"\n\n{extra[2]}" if extra and extra[2] else ""
+    if extra:
+        vi_points.append((large_size, "centroid-gym value_iteration", extra[0]["vi_s"]))
+    show(f"Value iteration at S = {large_size:,}: time and peak memory", format_table(headers, rows) + note)
+
+    headers, rows, lp_points = lp_section(lp_sides, repeats=repeats)
+    show(
+        "Constrained planning LP on the paper's grid",
+        format_table(headers, rows) + "\n\n"
+        "Start bottom-left, reward 1 bottom-right, forbidden middle column (cost 1, budget 0) with a "
+        "two-cell "
+        f"gap at the top; gamma = {GAMMA}; median of {repeats} solves.",
+    )
+
+    import scipy
+
+    machine = (
+        f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores shared with other "
+        f"jobs; Python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}"
+    )
+    sections.append(
+        ("Method", __doc__.split("How the comparison is made fair:")[1].strip() + f"\n\nMachine: {machine}.")
+    )
+    mode = " (quick)" if args.quick else ""
+    stem = "planning_quick" if args.quick else "planning"
+    write_markdown(RESULTS_DIR / f"{stem}.md", sections, title=f"Planning speed{mode}")
+    figure(vi_points, lp_points, RESULTS_DIR / f"{stem}.png")
+    print(f"\nwrote {RESULTS_DIR / f'{stem}.md'} and {stem}.png")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,276 @@
+"""Agents that learn on the recovered reward by interacting with an environment.
+
+The centroid is a plain ``(S, A)`` reward, so *any* agent can use it once
+:class:`~centroid_gym.CentroidReward` has put it into the environment:
+
+* :class:`QLearning`, a model-free tabular learner (epsilon-greedy, a learning-rate
+  schedule), shows that no planner or model is needed;
+* :func:`train_sb3` trains a Stable-Baselines3 algorithm (DQN, PPO, A2C, ...), and
+  :func:`sb3_policy_table` reads its policy back as an ``(S, A)`` table that
+  :func:`centroid_gym.policy_evaluation` scores exactly under any reward.
+
+The recipe (SB3's ``Monitor`` sits *inside* the reward wrapper, so it logs the true
+return while the agent learns from the centroid)::
+
+    from stable_baselines3.common.monitor import Monitor
+    env = cg.CentroidReward(Monitor(target_env), centroid)
+    model = cg.train_sb3("dqn", env, total_timesteps=50_000, seed=0)
+    pi = cg.sb3_policy_table(model, env)
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from centroid_gym._checks import check_int, check_positive, describe
+from centroid_gym.states import StateFn, state_mapper
+
+__all__ = ["QLearning", "sb3_policy_table", "train_sb3"]
+
+
+class QLearning:
+    """Tabular Q-learning with epsilon-greedy exploration (Watkins' update).
+
+    ``Q(s, a) <- Q(s, a) + alpha (r + gamma max_a' Q(s', a') - Q(s, a))``, with no
+    bootstrap after a *terminating* step (a terminal state is worth 0, the termination
+    convention of :mod:`centroid_gym.mdp`) and a bootstrap after a truncated one (the
+    time limit is not part of the model).
+
+    Options are set here; :meth:`learn` fits on an environment; learned values end in
+    ``_`` (scikit-learn style).
+
+    Args:
+        gamma: discount in ``[0, 1)``.
+        learning_rate: a constant ``alpha`` in ``(0, 1]``; ``"visits"`` for
+            ``alpha = 1 / n(s, a)^lr_power`` (``n`` the updates of that pair so far,
+            convergent for ``lr_power`` in ``(0.5, 1]``); or a callable
+            ``alpha(step) -> float`` of the global step.
+        lr_power: exponent of the ``"visits"`` schedule.
+        epsilon_start, epsilon_end: exploration rate, decayed linearly from the first
+            to the second over ``exploration_fraction * total_steps`` steps.
+        exploration_fraction: in ``(0, 1]``.
+        initial_q: initial value of every ``Q(s, a)`` (optimism helps exploration).
+        state_fn: optional ``state_fn(env, obs) -> int`` for non-``Discrete``
+            observations (see :func:`centroid_gym.state_mapper`).
+
+    Attributes (after :meth:`learn`):
+        q_: ``(S, A)`` float64 action values.
+        visits_: ``(S, A)`` int64 number of updates of each pair.
+        n_steps_: environment steps taken; n_episodes_: episodes finished.
+    """
+
+    def __init__(
+        self,
+        *,
+        gamma: float = 0.99,
+        learning_rate: float | str | Callable[[int], float] = "visits",
+        lr_power: float = 0.8,
+        epsilon_start: float = 1.0,
+        epsilon_end: float = 0.05,
+        exploration_fraction: float = 0.5,
+        initial_q: float = 0.0,
+        state_fn: StateFn | None = None,
+    ) -> None:
+        gamma = float(gamma) if isinstance(gamma, int | float | np.floating) else gamma
+        if not isinstance(gamma, float) or not 0.0 <= gamma < 1.0:
+            raise ValueError(f"gamma must be a number in [0, 1), got {gamma!r}")
+        if isinstance(learning_rate, str):
+            if learning_rate != "visits":
+                raise ValueError(
+                    f"learning_rate must be a number in (0, 1], 'visits' or a callable, got {learning_rate!r}"
+                )
+        elif not callable(learning_rate):
+            lr = check_positive(learning_rate, name="learning_rate")
+            if lr > 1.0:
+                raise ValueError(f"learning_rate must lie in (0, 1], got {learning_rate!r}")
+        lr_power = check_positive(lr_power, name="lr_power")
+        if lr_power > 1.0:
+            raise ValueError(f"lr_power must lie in (0, 1], got {lr_power!r}")
+        for name, value in (("epsilon_start", epsilon_start), ("epsilon_end", epsilon_end)):
+            if isinstance(value, bool) or not isinstance(value, int | float) or not 0.0 <= value <= 1.0:
+                raise ValueError(f"{name} must be a number in [0, 1], got {value!r}")
+        exploration_fraction = check_positive(exploration_fraction, name="exploration_fraction")
+        if exploration_fraction > 1.0:
+            raise ValueError(f"exploration_fraction must lie in (0, 1], got {exploration_fraction!r}")
+        finite = isinstance(initial_q, int | float) and math.isfinite(initial_q)
+        if isinstance(initial_q, bool) or not finite:
+            raise ValueError(f"initial_q must be a finite number, got {initial_q!r}")
+        self.gamma = gamma
+        self.learning_rate = learning_rate
+        self.lr_power = lr_power
+        self.epsilon_start = float(epsilon_start)
+        self.epsilon_end = float(epsilon_end)
+        self.exploration_fraction = exploration_fraction
+        self.initial_q = float(initial_q)
+        self.state_fn = state_fn
+
+    def learn(self, env: gym.Env, total_steps: int, *, seed: int) -> QLearning:
+        """Interact with ``env`` for ``total_steps`` steps and learn ``q_``.
+
+        The first reset uses ``seed``; later episodes continue the environment's random
+        stream. Exploration draws from ``numpy.random.default_rng(seed)``: the same seed
+        and environment give the same ``q_``, bit for bit. Episodes still running at the
+        end are left unfinished. Calling ``learn`` again starts afresh.
+
+        Returns:
+            ``self``.
+        """
+        total_steps = check_int(total_steps, name="total_steps", minimum=1)
+        seed = check_int(seed, name="seed", minimum=0)
+        if not isinstance(env.action_space, spaces.Discrete):
+            raise TypeError(f"QLearning needs a Discrete action space, got {env.action_space!r}")
+        to_state, S = state_mapper(env, self.state_fn)
+        A, a0 = int(env.action_space.n), int(env.action_space.start)
+        rng = np.random.default_rng(seed)
+        # Python lists: scalar reads and writes on them are far cheaper than on numpy
+        # arrays, and this loop runs once per environment step.
+        q = [[self.initial_q] * A for _ in range(S)]
+        visits = [[0] * A for _ in range(S)]
+        decay_steps = max(1, int(self.exploration_fraction * total_steps))
+        eps0, eps1 = self.epsilon_start, self.epsilon_end
+        schedule, power = self.learning_rate, self.lr_power
+        gamma = self.gamma
+        # Random numbers in blocks: one for exploring, one for the random action, one for
+        # breaking ties among greedy actions.
+        block = 4096
+        n_episodes = 0
+        obs, _ = env.reset(seed=seed)
+        s = to_state(obs)
+        for step in range(total_steps):
+            if step % block == 0:
+                u_explore = rng.random(block).tolist()
+                u_action = rng.integers(A, size=block).tolist()
+                u_tie = rng.random(block).tolist()
+            k = step % block
+            eps = eps1 + (eps0 - eps1) * max(0.0, 1.0 - step / decay_steps)
+            row = q[s]
+            if u_explore[k] < eps:
+                a = u_action[k]
+            else:
+                best = max(row)
+                ties = [i for i in range(A) if row[i] == best]
+                a = ties[int(u_tie[k] * len(ties))] if len(ties) > 1 else ties[0]
+            obs, r, terminated, truncated, _ = env.step(a + a0)
+            s_next = to_state(obs)
+            visits[s][a] += 1
+            if schedule == "visits":
+                alpha = visits[s][a] ** -power
+            elif callable(schedule):
+                alpha = float(schedule(step))
+            else:
+                alpha = float(schedule)
+            target = float(r) if terminated else float(r) + gamma * max(q[s_next])
+            row[a] += alpha * (target - row[a])
+            if terminated or truncated:
+                n_episodes += 1
+                obs, _ = env.reset()
+                s = to_state(obs)
+            else:
+                s = s_next
+        self.q_ = np.array(q, dtype=np.float64)
+        self.visits_ = np.array(visits, dtype=np.int64)
+        self.n_steps_ = total_steps
+        self.n_episodes_ = n_episodes
+        return self
+
+    def policy(self) -> np.ndarray:
+        """The greedy policy of ``q_``: ``(S, A)`` one-hot, ties to the lowest index."""
+        if not hasattr(self, "q_"):
+            raise RuntimeError("QLearning.policy() needs learn() first")
+        best = np.argmax(self.q_, axis=1)
+        pi = np.zeros_like(self.q_)
+        pi[np.arange(pi.shape[0]), best] = 1.0
+        return pi
+
+
+# -- Stable-Baselines3 ---------------------------------------------------------------------
+def _sb3_algorithm(algo: Any) -> type:
+    import stable_baselines3 as sb3
+
+    if isinstance(algo, str):
+        known = {name.lower(): getattr(sb3, name) for name in ("A2C", "DQN", "PPO")}
+        if algo.lower() not in known:
+            raise ValueError(f"algo must be one of {sorted(known)} or an SB3 algorithm class, got {algo!r}")
+        return known[algo.lower()]
+    from stable_baselines3.common.base_class import BaseAlgorithm
+
+    if isinstance(algo, type) and issubclass(algo, BaseAlgorithm):
+        return algo
+    raise TypeError(f"algo must be an algorithm name or an SB3 algorithm class, got {describe(algo)}")
+
+
+def train_sb3(
+    algo: Any,
+    env: gym.Env,
+    *,
+    total_timesteps: int,
+    seed: int,
+    policy: str = "MlpPolicy",
+    device: str = "cpu",
+    **kwargs: Any,
+) -> Any:
+    """Train a Stable-Baselines3 algorithm on ``env`` (typically
+    ``CentroidReward(Monitor(target_env), centroid)``).
+
+    Args:
+        algo: ``"dqn"``, ``"ppo"``, ``"a2c"`` or any SB3 algorithm class.
+        env: the environment (or an SB3 ``VecEnv``).
+        total_timesteps: environment steps, >= 1.
+        seed: seeds SB3 (torch, numpy and the environment, through ``set_random_seed``).
+        policy: the SB3 policy name.
+        device: torch device (``"cpu"`` by default: small MLPs gain nothing from a GPU).
+        **kwargs: hyper-parameters for the algorithm's constructor.
+
+    Returns:
+        The trained SB3 model.
+    """
+    cls = _sb3_algorithm(algo)
+    total_timesteps = check_int(total_timesteps, name="total_timesteps", minimum=1)
+    seed = check_int(seed, name="seed", minimum=0)
+    model = cls(policy, env, seed=seed, device=device, verbose=0, **kwargs)
+    model.learn(total_timesteps=total_timesteps)
+    return model
+
+
+def sb3_policy_table(model: Any, env: gym.Env | None = None, *, deterministic: bool = True) -> np.ndarray:
+    """An SB3 model's policy as an ``(S, A)`` table, for a ``Discrete`` observation space.
+
+    Args:
+        model: a trained SB3 model.
+        env: the environment whose spaces to use (default: the model's own).
+        deterministic: one-hot rows of ``predict(..., deterministic=True)``; with
+            ``False``, the action probabilities of the model's policy (PPO, A2C; DQN has
+            no stochastic policy).
+
+    Returns:
+        ``(S, A)`` float64 policy, row ``s`` for observation ``s + space.start``.
+    """
+    obs_space = (env if env is not None else model).observation_space
+    act_space = (env if env is not None else model).action_space
+    if not isinstance(obs_space, spaces.Discrete) or not isinstance(act_space, spaces.Discrete):
+        raise TypeError(
+            "sb3_policy_table needs Discrete observation and action spaces, got "
+            f"{obs_space!r} and {act_space!r}"
+        )
+    S, A = int(obs_space.n), int(act_space.n)
+    obs = np.arange(S, dtype=np.int64) + int(obs_space.start)
+    if deterministic:
+        actions, _ = model.predict(obs, deterministic=True)
+        pi = np.zeros((S, A))
+        pi[np.arange(S), np.asarray(actions, dtype=np.int64).reshape(S) - int(act_space.start)] = 1.0
+        return pi
+    if not hasattr(model.policy, "get_distribution"):
+        raise TypeError(f"{type(model).__name__} has no stochastic policy: use deterministic=True")
+    import torch
+
+    with torch.no_grad():
+        tensor, _ = model.policy.obs_to_tensor(obs)
+        probs = model.policy.get_distribution(tensor).distribution.probs.cpu().numpy()
+    probs = np.asarray(probs, dtype=np.float64).reshape(S, A)
+    return probs / probs.sum(axis=1, keepdims=True)

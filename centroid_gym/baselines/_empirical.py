@@ -1,0 +1,78 @@
+"""What the baselines read off :class:`~centroid_gym.Demonstrations`: the counts
+``N(s, a)``, the empirical policy and the empirical discounted occupancy.
+
+Shared by MIMIC, MaxEnt IRL, PolicyWalk, BC transfer and the best-case baseline, so
+every baseline sees the same numbers from the same dataset.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from centroid_gym._checks import describe
+from centroid_gym.data import Demonstrations
+from centroid_gym.mdp import TabularMDP
+
+__all__ = ["check_demonstrations", "counts", "empirical_occupancy", "empirical_policy"]
+
+
+def check_demonstrations(demos: Any, mdp: TabularMDP, *, name: str = "demonstrations") -> Demonstrations:
+    """``demos`` as :class:`Demonstrations` whose ``(S, A)`` agree with ``mdp``."""
+    if not isinstance(demos, Demonstrations):
+        raise TypeError(f"{name} must be a Demonstrations, got {describe(demos)}")
+    if (demos.n_states, demos.n_actions) != (mdp.n_states, mdp.n_actions):
+        raise ValueError(
+            f"{name} and the MDP disagree: the demonstrations have (n_states, n_actions) = "
+            f"({demos.n_states}, {demos.n_actions}), the MDP has ({mdp.n_states}, {mdp.n_actions})"
+        )
+    if demos.n_transitions == 0:
+        raise ValueError(f"{name} must hold at least one transition, got {demos!r}")
+    return demos
+
+
+def counts(demos: Demonstrations) -> np.ndarray:
+    """``N(s, a)``: every occurrence of each pair, ``(S, A)`` float64 (one bincount)."""
+    S, A = demos.n_states, demos.n_actions
+    flat = demos.states * A + demos.actions
+    return np.bincount(flat, minlength=S * A).reshape(S, A).astype(np.float64)
+
+
+def empirical_policy(demos: Demonstrations) -> tuple[np.ndarray, np.ndarray]:
+    """The expert's empirical policy ``N(s, a) / N(s)`` and the visited states.
+
+    Returns:
+        ``policy: (S, A)``, uniform on unvisited states, and ``visited: (S,)`` bool.
+    """
+    N = counts(demos)
+    n_s = N.sum(axis=1)
+    visited = n_s > 0
+    policy = np.where(visited[:, None], N / np.maximum(n_s, 1.0)[:, None], 1.0 / demos.n_actions)
+    return policy, visited
+
+
+def empirical_occupancy(demos: Demonstrations, *, gamma: float) -> np.ndarray:
+    """The discounted empirical occupancy of the demonstrations, ``(S, A)`` summing to 1.
+
+    ``d_hat(s, a) = sum_e sum_t gamma^t 1{s_t = s, a_t = a} / sum_e sum_t gamma^t``, the
+    estimate of the paper's ``d_{M, pi_E}`` (section ``sec: preliminaries``) from
+    episodes of finite length: time ``t`` counts from each episode's first transition,
+    and the weights are renormalised over what was observed (the state an episode ends
+    in took no action and carries no weight; the tail after a truncation is unknown).
+
+    Args:
+        demos: the demonstrations (at least one transition).
+        gamma: the discount of the MDP the expert acted in, in ``[0, 1)``.
+    """
+    if isinstance(gamma, bool) or not isinstance(gamma, int | float | np.integer | np.floating):
+        raise TypeError(f"gamma must be a float in [0, 1), got {describe(gamma)}")
+    if not 0.0 <= float(gamma) < 1.0:
+        raise ValueError(f"gamma must be in [0, 1), got {gamma!r}")
+    if demos.n_transitions == 0:
+        raise ValueError(f"demonstrations must hold at least one transition, got {demos!r}")
+    S, A = demos.n_states, demos.n_actions
+    t = np.arange(demos.n_transitions) - np.repeat(demos.episode_starts[:-1], demos.episode_lengths)
+    weights = float(gamma) ** t.astype(np.float64)
+    d = np.bincount(demos.states * A + demos.actions, weights=weights, minlength=S * A)
+    return (d / d.sum()).reshape(S, A)

@@ -1,0 +1,202 @@
+"""Maximum (causal) entropy IRL (Ziebart et al. 2008, 2010), discounted, with a tabular
+state-action reward: the "best-case" method most used in practice (section
+``sec: existing methods``).
+
+Gradient ascent on the discounted log-likelihood of the demonstrations under the
+soft-optimal policy of the current reward. The gradient is the occupancy-matching
+``(d_E - d_pi) / ((1 - gamma) lambda)``, with ``d_pi`` the occupancy of the soft-optimal
+policy (eq. ``MCE``) and ``d_E`` the expert's, exact or estimated from demonstrations.
+
+Each gradient step needs the soft-optimal policy of a reward that moved a little. The
+first one comes from :func:`centroid_gym.soft_value_iteration`; the following ones from
+soft policy iteration started at the previous policy (policy evaluation of the
+entropy-regularised values, then the softmax improvement), which reaches the same fixed
+point in a few linear solves instead of hundreds of Bellman sweeps. The gap reported at
+the end is recomputed from soft value iteration.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu
+
+from centroid_gym._checks import (
+    as_float_array,
+    check_int,
+    check_positive,
+    check_probability_rows,
+    check_reward,
+    describe,
+)
+from centroid_gym.baselines._empirical import check_demonstrations, empirical_occupancy
+from centroid_gym.data import Demonstrations
+from centroid_gym.mdp import TabularMDP
+from centroid_gym.planning import (
+    ConvergenceWarning,
+    boltzmann_policy,
+    occupancy,
+    plan,
+    policy_transitions,
+    soft_value_iteration,
+)
+
+__all__ = ["MaxEntResult", "maxent_irl"]
+
+#: Up to this many states the soft policy evaluation is a dense solve.
+DENSE_MAX_STATES = 3000
+
+
+@dataclass(frozen=True)
+class MaxEntResult:
+    """What :func:`maxent_irl` returns."""
+
+    reward: np.ndarray
+    """``(S, A)`` the learned reward."""
+    policy: np.ndarray
+    """``(S, A)`` optimal policy for ``reward`` in the target MDP (:func:`centroid_gym.plan`,
+    under the budget when one is given)."""
+    soft_policy: np.ndarray
+    """``(S, A)`` the soft-optimal policy of ``reward`` in the source MDP."""
+    occupancy_gap: float
+    """``||d_E - d_pi||_1`` in the source MDP at the end."""
+    n_iter: int
+    """Gradient steps taken."""
+    converged: bool
+    """Whether ``occupancy_gap <= tol`` was reached within ``n_iter`` steps."""
+
+
+def _expert_occupancy(expert: Any, mdp: TabularMDP) -> np.ndarray:
+    if isinstance(expert, Demonstrations):
+        return empirical_occupancy(check_demonstrations(expert, mdp, name="expert"), gamma=mdp.gamma)
+    d = as_float_array(expert, name="expert", shape=(mdp.n_states, mdp.n_actions))
+    check_probability_rows(d.reshape(1, -1), name="expert (an occupancy measure)", what="array")
+    return d
+
+
+class _SoftSolver:
+    """Soft-optimal policies of nearby rewards, by warm-started soft policy iteration."""
+
+    def __init__(self, mdp: TabularMDP, lam: float, tol: float) -> None:
+        self.mdp, self.lam, self.tol = mdp, lam, tol
+        self.live = ~mdp.terminal
+        self.policy: np.ndarray | None = None
+        self.V: np.ndarray | None = None
+
+    def _evaluate(self, pi: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """Soft values ``V = r_pi - lambda sum_a pi log pi + gamma P_pi V`` (0 on terminals)."""
+        mdp = self.mdp
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ent = -np.where(pi > 0, pi * np.log(pi), 0.0).sum(axis=1)
+        rhs = (pi * r).sum(axis=1) + self.lam * np.where(self.live, ent, 0.0)
+        P_pi = policy_transitions(mdp, pi)
+        S = mdp.n_states
+        if S <= DENSE_MAX_STATES:
+            dense = P_pi.toarray() if sp.issparse(P_pi) else P_pi
+            return np.linalg.solve(np.eye(S) - mdp.gamma * dense, rhs)
+        return splu(sp.csc_array(sp.eye_array(S) - mdp.gamma * sp.csr_array(P_pi))).solve(rhs)
+
+    def solve(self, r: np.ndarray, max_iter: int = 100) -> np.ndarray:
+        mdp, lam = self.mdp, self.lam
+        if self.policy is None:
+            _, Q = soft_value_iteration(mdp, r, temperature=lam, tol=self.tol)
+            self.policy = boltzmann_policy(Q, temperature=lam)
+            self.V = None
+            return self.policy
+        pi, V_old = self.policy, self.V
+        for _ in range(max_iter):
+            V = self._evaluate(pi, r)
+            pi = boltzmann_policy(r + mdp.gamma * mdp.expected_next(V), temperature=lam)
+            if V_old is not None and np.abs(V - V_old).max() <= self.tol * max(1.0, np.abs(V).max()):
+                break
+            V_old = V
+        self.policy, self.V = pi, V
+        return pi
+
+
+def maxent_irl(
+    source: TabularMDP,
+    expert: Any,
+    *,
+    temperature: float = 1.0,
+    learning_rate: float = 1.0,
+    n_iter: int = 500,
+    tol: float = 1e-4,
+    target: TabularMDP | None = None,
+    cost: Any = None,
+    budget: float | None = None,
+    init: Any = None,
+) -> MaxEntResult:
+    """MaxEnt IRL by gradient ascent on the discounted log-likelihood.
+
+    ``r <- r + learning_rate * (d_E - d_pi) / ((1 - gamma) lambda)`` until
+    ``||d_E - d_pi||_1 <= tol`` or ``n_iter`` steps, then plan with ``r`` on ``target``.
+
+    Args:
+        source: the MDP ``M`` the expert acted in.
+        expert: the expert's occupancy in ``M``, an ``(S, A)`` array summing to 1 (exact,
+            e.g. ``occupancy(source, expert_policy)``), or
+            :class:`~centroid_gym.Demonstrations` (its discounted empirical occupancy
+            with ``source.gamma``).
+        temperature: ``lambda > 0`` of the soft-optimal policy.
+        learning_rate: step size ``> 0``.
+        n_iter: the most gradient steps, ``>= 1``.
+        tol: stop when the L1 occupancy gap is at most ``tol`` (``> 0``).
+        target: the MDP ``M'`` to plan in; default ``source``.
+        cost, budget: optional cost ``(S, A)`` and budget of ``target``.
+        init: optional ``(S, A)`` initial reward (default zeros).
+
+    Returns:
+        :class:`MaxEntResult`. A :class:`~centroid_gym.ConvergenceWarning` is raised
+        when the gap is still above ``tol`` after ``n_iter`` steps.
+    """
+    if not isinstance(source, TabularMDP):
+        raise TypeError(f"source must be a TabularMDP, got {describe(source)}")
+    target = source if target is None else target
+    if not isinstance(target, TabularMDP):
+        raise TypeError(f"target must be a TabularMDP, got {describe(target)}")
+    S, A = source.n_states, source.n_actions
+    if (target.n_states, target.n_actions) != (S, A):
+        raise ValueError(
+            f"source and target disagree: (S, A) = ({S}, {A}) vs ({target.n_states}, {target.n_actions})"
+        )
+    lam = check_positive(temperature, name="temperature")
+    lr = check_positive(learning_rate, name="learning_rate")
+    n_iter = check_int(n_iter, name="n_iter", minimum=1)
+    tol = check_positive(tol, name="tol")
+    d_E = _expert_occupancy(expert, source)
+    r = np.zeros((S, A)) if init is None else check_reward(init, S, A, name="init").copy()
+    scale = lr / ((1.0 - source.gamma) * lam)
+    solver = _SoftSolver(source, lam, tol=1e-10)
+    steps = 0
+    for steps in range(1, n_iter + 1):  # noqa: B007  (steps is reported)
+        diff = d_E - occupancy(source, solver.solve(r))
+        if np.abs(diff).sum() <= tol:
+            break
+        r += scale * diff
+    # The gap reported is that of the soft-optimal policy of the returned reward, from
+    # soft value iteration (independent of the warm-started solver).
+    _, Q = soft_value_iteration(source, r, temperature=lam)
+    soft_policy = boltzmann_policy(Q, temperature=lam)
+    gap = float(np.abs(d_E - occupancy(source, soft_policy)).sum())
+    converged = gap <= tol
+    if not converged:
+        warnings.warn(
+            f"maxent_irl stopped at n_iter={n_iter} with occupancy gap {gap:.3g} > tol={tol:g}; "
+            "raise n_iter or learning_rate",
+            ConvergenceWarning,
+            stacklevel=2,
+        )
+    policy = plan(target, r, cost=cost, budget=budget)
+    return MaxEntResult(
+        reward=r,
+        policy=policy,
+        soft_policy=soft_policy,
+        occupancy_gap=gap,
+        n_iter=steps,
+        converged=converged,
+    )

@@ -1,0 +1,613 @@
+"""Reward centroids: the closed forms for a known expert, their estimators from
+demonstrations, the sample-complexity bounds, and transfer in one call.
+
+The centroid of the feasible reward set (theorems ``thr: centroid OPT``,
+``thr: centroid MCE``, ``thr: centroid BIRL``, after rescaling) depends only on the
+expert policy ``pi_E`` and its support ``S_E``:
+
+* OPT: ``1`` on ``(s, pi_E(s))`` and ``0`` on the other actions for ``s in S_E``;
+  ``1/A`` on every action of ``s not in S_E``.
+* MCE: ``log pi_E(a|s)``.
+* BIRL: ``log(pi_E(a|s) / max_a' pi_E(a'|s))``.
+
+For MCE and BIRL the probabilities are clipped from below at ``pi_min`` (the
+algorithms' ``pi_min'``), so no reward is ever infinite, and every state outside the
+support gets ``log pi_min`` on every action (the value the estimators give to an
+unvisited state, appendix ``apx: exps more difference``; the theorems themselves assume
+``S_E = S``). The estimators (Algorithms ``alg: opt``, ``alg: mce``, ``alg: birl`` of
+section ``sec: sample complexity analysis``) replace ``pi_E`` and ``S_E`` by counts.
+
+Terminal states (the termination convention of :mod:`centroid_gym.mdp`) are reached but
+no action is ever taken in them, so the expert reveals nothing there: they count as
+*outside* the support, in the exact centroid as in the estimate (where they never
+appear, since demonstrations record no action in them). Wherever they are terminal the
+planners zero their reward anyway; the convention matters only for a target MDP in
+which such a state is no longer terminal, and then it gets the agnostic value.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from centroid_gym._checks import (
+    PROB_ATOL,
+    check_choice,
+    check_int,
+    check_policy,
+    check_positive,
+    describe,
+)
+from centroid_gym.data import Demonstrations
+from centroid_gym.mdp import TabularMDP
+from centroid_gym.planning import plan, policy_transitions, support
+
+__all__ = [
+    "MODELS",
+    "Centroid",
+    "estimate_centroid",
+    "exact_centroid",
+    "sample_bound",
+    "transfer",
+    "visit_probability",
+]
+
+#: The models of behaviour, as accepted by ``model=`` (case-insensitive).
+MODELS = ("opt", "mce", "birl")
+
+#: Transitions per block of the first-visit count (whole episodes; cache-sized).
+_FIRST_VISIT_BLOCK = 1 << 16
+#: Widest packed sort key of the first-visit count; wider keys take a lexicographic sort.
+_MAX_KEY_BITS = 63
+#: Transitions per block of the every-visit count.
+_COUNT_BLOCK = 1 << 16
+#: Target-state rows per block of :func:`visit_probability` (bounds its memory).
+_VISIT_BLOCK_ENTRIES = 1 << 22
+
+
+@dataclass(frozen=True, eq=False)
+class Centroid:
+    """A reward centroid and what it was computed from.
+
+    Made by :func:`exact_centroid` (known expert policy) or :func:`estimate_centroid`
+    (demonstrations). The arrays are read-only. Pass the object itself (or its
+    ``reward``) to :func:`centroid_gym.plan`, :class:`centroid_gym.CentroidReward` or any
+    agent.
+    """
+
+    reward: np.ndarray
+    """``(S, A)`` float64, the centroid reward (finite everywhere)."""
+    model: str
+    """The model of behaviour: ``"opt"``, ``"mce"`` or ``"birl"``."""
+    support: np.ndarray
+    """``(S,)`` bool, the states where the expert is known to act: reachable under
+    ``pi_E`` and not terminal (exact), or counted at least once (estimated)."""
+    policy: np.ndarray
+    """``(S, A)`` float64, the expert policy as the algorithms use it. OPT: ``pi_E``
+    (exact) or ``N(s, a) / N(s)`` (estimated) on the support, uniform outside. MCE and
+    BIRL: ``max(pi_min, pi_E(a|s))`` (exact) or ``max(pi_min, N(s, a) / max(1, N(s)))``
+    (estimated), clipped and *not* renormalised, ``pi_min`` outside the support."""
+    counts: np.ndarray
+    """``(S, A)`` int64, the counts ``N(s, a)`` the estimate was made from (zeros for an
+    exact centroid)."""
+    pi_min: float
+    """The clipping threshold ``pi_min'`` of the MCE and BIRL estimators (kept, unused,
+    for OPT)."""
+    first_visit: bool
+    """Whether only the first visit of each state in each trajectory was counted
+    (equation ``eq: def N sa``); ``False`` for the every-occurrence count and for exact
+    centroids."""
+    exact: bool
+    """``True`` for a closed form from a known policy, ``False`` for an estimate."""
+    n_episodes: int
+    """The number of trajectories counted (0 for an exact centroid)."""
+
+    def __post_init__(self) -> None:
+        reward = np.array(self.reward, dtype=np.float64)
+        if reward.ndim != 2:
+            raise ValueError(f"reward must have shape (S, A), got {describe(reward)}")
+        S, A = reward.shape
+        if not np.all(np.isfinite(reward)):
+            raise ValueError("reward must be finite everywhere")
+        model = check_choice(self.model, MODELS, name="model")
+        sup = np.array(self.support, dtype=bool)
+        policy = np.array(self.policy, dtype=np.float64)
+        counts = np.array(self.counts, dtype=np.int64)
+        for name, arr, shape in (
+            ("support", sup, (S,)),
+            ("policy", policy, (S, A)),
+            ("counts", counts, (S, A)),
+        ):
+            if arr.shape != shape:
+                raise ValueError(f"{name} must have shape {shape} to match reward, got shape {arr.shape}")
+        for name, arr in (("reward", reward), ("support", sup), ("policy", policy), ("counts", counts)):
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+        object.__setattr__(self, "model", model)
+        object.__setattr__(self, "pi_min", _check_pi_min(self.pi_min))
+        object.__setattr__(self, "first_visit", bool(self.first_visit))
+        object.__setattr__(self, "exact", bool(self.exact))
+        object.__setattr__(self, "n_episodes", check_int(self.n_episodes, name="n_episodes", minimum=0))
+
+    @property
+    def n_states(self) -> int:
+        """Number of states ``S``."""
+        return self.reward.shape[0]
+
+    @property
+    def n_actions(self) -> int:
+        """Number of actions ``A``."""
+        return self.reward.shape[1]
+
+    @property
+    def partial_support(self) -> bool:
+        """Whether some state lies outside the support. There the reward is ``1/A``
+        (OPT, as in ``thr: centroid OPT``) or ``log pi_min`` (MCE, BIRL: beyond the
+        theorems' assumption ``S_E = S``, the limit of the estimators)."""
+        return not bool(self.support.all())
+
+    def __array__(self, dtype: Any = None, copy: Any = None) -> np.ndarray:
+        """The reward, so ``np.asarray(centroid)`` and every function taking a reward
+        array accept a :class:`Centroid`."""
+        return np.array(self.reward, dtype=dtype, copy=True)
+
+    def __repr__(self) -> str:
+        kind = "exact" if self.exact else f"estimated from {self.n_episodes} episodes"
+        count = ", first_visit" if self.first_visit else ""
+        return (
+            f"Centroid(model={self.model!r}, n_states={self.n_states}, n_actions={self.n_actions}, "
+            f"{kind}{count}, support={int(self.support.sum())}/{self.n_states}, pi_min={self.pi_min:g})"
+        )
+
+
+# -- the closed forms ---------------------------------------------------------------------
+def _check_pi_min(pi_min: Any) -> float:
+    v = check_positive(pi_min, name="pi_min")
+    if v > 1.0:
+        raise ValueError(f"pi_min must lie in (0, 1], got {pi_min!r}")
+    return v
+
+
+def _rewards_from_policy(model: str, policy: np.ndarray, sup: np.ndarray, pi_min: float) -> np.ndarray:
+    """The centroid of ``model`` for a policy already clipped (MCE, BIRL) or one-hot
+    (OPT) on ``sup`` and set to its outside value elsewhere."""
+    if model == "opt":
+        return policy.copy()  # 1 / 0 on the support, 1/A outside: the policy table itself
+    log_pi = np.log(policy)  # policy >= pi_min > 0: finite
+    if model == "mce":
+        return log_pi
+    # BIRL: log of the ratio to the state's largest entry. The same float is subtracted
+    # from itself on the argmax, so that entry is exactly 0.
+    birl = log_pi - log_pi.max(axis=1, keepdims=True)
+    return np.where(sup[:, None], birl, math.log(pi_min))
+
+
+def exact_centroid(mdp: TabularMDP, expert_policy: Any, *, model: str, pi_min: float = 1e-6) -> Centroid:
+    """The reward centroid of a known expert policy (``thr: centroid OPT``,
+    ``thr: centroid MCE``, ``thr: centroid BIRL``, rescaled).
+
+    The support ``S_E`` is computed by reachability from ``mdp.initial`` under
+    ``expert_policy`` (terminal states excluded: no action is taken there).
+
+    Args:
+        mdp: the MDP ``M`` the expert acts in.
+        expert_policy: ``(S, A)`` row-stochastic ``pi_E``; for OPT it must be
+            deterministic (one-hot) on the support.
+        model: ``"opt"``, ``"mce"`` or ``"birl"``.
+        pi_min: clipping threshold in ``(0, 1]`` (MCE, BIRL): probabilities below it
+            count as ``pi_min``, and states outside the support get ``log pi_min``.
+
+    Returns:
+        A :class:`Centroid` with ``exact=True`` and zero counts.
+
+    Raises:
+        ValueError: on an unknown model, ``pi_min`` outside ``(0, 1]``, a policy of the
+            wrong shape or not a distribution, or (OPT) a policy that is not
+            deterministic on the support (naming the first such state).
+    """
+    if not isinstance(mdp, TabularMDP):
+        raise TypeError(f"mdp must be a TabularMDP, got {describe(mdp)}")
+    model = check_choice(model, MODELS, name="model")
+    pi_min = _check_pi_min(pi_min)
+    S, A = mdp.n_states, mdp.n_actions
+    pi = check_policy(expert_policy, S, A, name="expert_policy")
+    sup = support(mdp, pi) & ~mdp.terminal
+    if model == "opt":
+        off = sup & ~np.all((np.abs(pi) <= PROB_ATOL) | (np.abs(pi - 1.0) <= PROB_ATOL), axis=1)
+        if off.any():
+            s = int(np.flatnonzero(off)[0])
+            raise ValueError(
+                f"expert_policy must be deterministic on the support for model='opt' "
+                f"(thr: centroid OPT), but state {s} has probabilities {np.round(pi[s], 6).tolist()}"
+            )
+        onehot = np.zeros((S, A))
+        onehot[np.arange(S), np.argmax(pi, axis=1)] = 1.0
+        policy = np.where(sup[:, None], onehot, 1.0 / A)
+    else:
+        policy = np.where(sup[:, None], np.maximum(pi, pi_min), pi_min)
+    return Centroid(
+        reward=_rewards_from_policy(model, policy, sup, pi_min),
+        model=model,
+        support=sup,
+        policy=policy,
+        counts=np.zeros((S, A), dtype=np.int64),
+        pi_min=pi_min,
+        first_visit=False,
+        exact=True,
+        n_episodes=0,
+    )
+
+
+# -- the estimators -----------------------------------------------------------------------
+def _every_visit_counts(demos: Demonstrations) -> np.ndarray:
+    """``N(s, a)`` over every occurrence: one bincount of ``s * A + a``, built in
+    cache-sized blocks so no index array of the dataset's size is ever allocated."""
+    S, A, T = demos.n_states, demos.n_actions, demos.n_transitions
+    states, actions = demos.states, demos.actions
+    counts = np.zeros(S * A, dtype=np.int64)
+    # Each block costs O(S * A) on top of its transitions: blocks of at least 4 S A.
+    block = max(_COUNT_BLOCK, 4 * S * A)
+    buf = np.empty(min(T, block), dtype=np.int64)
+    for i in range(0, T, block):
+        j = min(T, i + block)
+        idx = buf[: j - i]
+        np.multiply(states[i:j], A, out=idx)
+        idx += actions[i:j]
+        counts += np.bincount(idx, minlength=S * A)
+    return counts.reshape(S, A)
+
+
+def _bits(n: int) -> int:
+    """Bits needed to hold the integers ``0 .. n-1``."""
+    return max(1, (int(n) - 1).bit_length())
+
+
+def _first_visit_counts(demos: Demonstrations) -> np.ndarray:
+    """``N(s, a)`` of equation ``eq: def N sa``: per trajectory, only the action at the
+    first visit of each state.
+
+    Whole episodes are processed in cache-sized blocks. In a block, each transition is
+    packed into one int64 key ``(episode, state, time, action)``; after sorting, the
+    first key of each ``(episode, state)`` run is the first visit, and its low bits hold
+    the action. No Python loop over transitions or episodes, no random gathers.
+    """
+    S, A = demos.n_states, demos.n_actions
+    starts, lengths = demos.episode_starts, demos.episode_lengths
+    states, actions = demos.states, demos.actions
+    E = len(demos)
+    # Block boundaries on episode starts, about _FIRST_VISIT_BLOCK transitions apart.
+    cuts = np.unique(
+        np.concatenate([np.searchsorted(starts, np.arange(0, starts[-1], _FIRST_VISIT_BLOCK)), [E]])
+    )
+    ba, bs = _bits(A), _bits(S)
+    sa_index = np.empty(demos.n_transitions, dtype=np.int64)
+    n_first = 0
+    for e0, e1 in zip(cuts[:-1].tolist(), cuts[1:].tolist(), strict=True):
+        i, j = int(starts[e0]), int(starts[e1])
+        n = j - i
+        if n == 0:
+            continue
+        be, bt = _bits(e1 - e0), _bits(n)
+        s_blk, a_blk = states[i:j], actions[i:j]
+        if be + bs + bt + ba <= _MAX_KEY_BITS:
+            key = np.repeat(np.arange(e1 - e0, dtype=np.int64), lengths[e0:e1])
+            key <<= bs
+            key |= s_blk
+            key <<= bt
+            key |= np.arange(n, dtype=np.int64)
+            key <<= ba
+            key |= a_blk
+            key.sort()
+            group = key >> (bt + ba)  # (episode, state)
+            first = np.empty(n, dtype=bool)
+            first[0] = True
+            np.not_equal(group[1:], group[:-1], out=first[1:])
+            sel = key[first]
+            s_first = (sel >> (bt + ba)) & ((1 << bs) - 1)
+            a_first = sel & ((1 << ba) - 1)
+        else:  # keys too wide to pack (huge S or A): a stable lexicographic sort
+            ep = np.repeat(np.arange(e1 - e0, dtype=np.int64), lengths[e0:e1])
+            order = np.lexsort((np.arange(n), s_blk, ep))
+            ep_o, s_o = ep[order], s_blk[order]
+            first = np.empty(n, dtype=bool)
+            first[0] = True
+            first[1:] = (ep_o[1:] != ep_o[:-1]) | (s_o[1:] != s_o[:-1])
+            s_first, a_first = s_o[first], a_blk[order][first]
+        k = s_first.size
+        out = sa_index[n_first : n_first + k]
+        np.multiply(s_first, A, out=out)
+        out += a_first
+        n_first += k
+    return np.bincount(sa_index[:n_first], minlength=S * A).reshape(S, A)
+
+
+def _check_demos(demos: Any, *, name: str = "demos") -> Demonstrations:
+    if not isinstance(demos, Demonstrations):
+        raise TypeError(f"{name} must be a Demonstrations, got {describe(demos)}")
+    if demos.n_transitions == 0:
+        raise ValueError(
+            f"{name} must hold at least one transition, got {len(demos)} episodes and 0 transitions"
+        )
+    return demos
+
+
+def estimate_centroid(
+    demos: Demonstrations, *, model: str, pi_min: float = 1e-6, first_visit: bool = False
+) -> Centroid:
+    """The centroid estimated from demonstrations (Algorithms ``alg: opt``,
+    ``alg: mce``, ``alg: birl``).
+
+    With counts ``N(s, a)`` and ``N(s) = sum_a N(s, a)``:
+
+    * OPT: reward 1 on the visited pairs ``Z_hat``, 0 on the other actions of the
+      visited states ``S_hat``, ``1/A`` on the states never visited.
+    * MCE: ``log pi_hat(a|s)`` with ``pi_hat = max(pi_min, N(s, a) / max(1, N(s)))``
+      (so ``log pi_min`` on unvisited states).
+    * BIRL: ``log(pi_hat(a|s) / max_a' pi_hat(a'|s))`` where ``N(s) > 0`` (the largest
+      entry is exactly 0), ``log pi_min`` where ``N(s) = 0``.
+
+    Args:
+        demos: the expert's trajectories.
+        model: ``"opt"``, ``"mce"`` or ``"birl"``.
+        pi_min: the clipping threshold ``pi_min'`` in ``(0, 1]``.
+        first_visit: count only each state's first visit in each trajectory (equation
+            ``eq: def N sa``, what the theorems analyse); the default counts every
+            occurrence (what the paper does in practice).
+
+    Returns:
+        A :class:`Centroid` with ``exact=False`` and the counts.
+
+    Raises:
+        ValueError, TypeError: on an unknown model, ``pi_min`` outside ``(0, 1]``, or
+            demonstrations that are not a :class:`~centroid_gym.Demonstrations` or hold
+            no transition.
+    """
+    demos = _check_demos(demos)
+    model = check_choice(model, MODELS, name="model")
+    pi_min = _check_pi_min(pi_min)
+    if not isinstance(first_visit, bool | np.bool_):
+        raise TypeError(f"first_visit must be a bool, got {describe(first_visit)}")
+    counts = _first_visit_counts(demos) if first_visit else _every_visit_counts(demos)
+    n_s = counts.sum(axis=1)
+    sup = n_s > 0
+    freq = counts / np.maximum(1, n_s)[:, None]
+    if model == "opt":
+        policy = np.where(sup[:, None], freq, 1.0 / demos.n_actions)
+        reward = np.where(sup[:, None], (counts > 0).astype(np.float64), 1.0 / demos.n_actions)
+    else:
+        policy = np.maximum(pi_min, freq)
+        reward = _rewards_from_policy(model, policy, sup, pi_min)
+    return Centroid(
+        reward=reward,
+        model=model,
+        support=sup,
+        policy=policy,
+        counts=counts,
+        pi_min=pi_min,
+        first_visit=bool(first_visit),
+        exact=False,
+        n_episodes=len(demos),
+    )
+
+
+# -- sample complexity --------------------------------------------------------------------
+def visit_probability(
+    mdp: TabularMDP, policy: Any, *, horizon: int, states: Any = None
+) -> np.ndarray:
+    """The exact probability that ``policy`` visits each state within its first ``H``
+    steps: ``P(exists t in {0, ..., H-1}: s_t = s)`` from ``mdp.initial`` (the quantity
+    minimised in ``eq: def p min``; a trajectory of ``H`` steps shows ``s_0 .. s_{H-1}``).
+
+    First passage, for all target states at once: row ``s`` of a matrix carries the
+    sub-distribution of the chain that has not yet visited ``s`` (started from ``mu0``
+    with the mass on ``s`` removed); each step multiplies by the sparse ``P_pi`` and
+    moves the mass arriving at ``s`` into the answer. Only the states reachable under
+    ``policy`` take part (the others have probability 0). Cost: ``O(H * k * nnz(P_pi))``
+    time for ``k`` target states, memory ``O(k * S)`` in blocks of about 4M entries.
+    A terminal state counts as visited when it is entered.
+
+    Args:
+        mdp: the MDP.
+        policy: ``(S, A)`` policy.
+        horizon: ``H >= 1``.
+        states: optional ``(k,)`` state indices to compute (default: every state);
+            the others are returned as 0.
+
+    Returns:
+        ``(S,)`` float64 in ``[0, 1]``.
+    """
+    if not isinstance(mdp, TabularMDP):
+        raise TypeError(f"mdp must be a TabularMDP, got {describe(mdp)}")
+    pi = check_policy(policy, mdp.n_states, mdp.n_actions)
+    H = check_int(horizon, name="horizon", minimum=1)
+    S = mdp.n_states
+    reach = support(mdp, pi)
+    if states is None:
+        wanted = reach.copy()
+    else:
+        idx = np.asarray(states)
+        if idx.ndim != 1 or (idx.size and not np.issubdtype(idx.dtype, np.integer)):
+            raise TypeError(f"states must be a 1-D array of state indices, got {describe(idx)}")
+        if idx.size and (idx.min() < 0 or idx.max() >= S):
+            raise ValueError(f"states must lie in [0, {S}), got {idx[(idx < 0) | (idx >= S)][0]}")
+        wanted = np.zeros(S, dtype=bool)
+        wanted[idx] = True
+        wanted &= reach
+    live = np.flatnonzero(reach)  # closed under P_pi: the chain never leaves it
+    local = np.full(S, -1, dtype=np.int64)
+    local[live] = np.arange(live.size)
+    P_live = sp.csr_array(policy_transitions(mdp, pi))[live][:, live].tocsr()
+    P_T = P_live.T.tocsr()
+    mu = np.asarray(mdp.initial, dtype=np.float64)[live]
+    targets = local[np.flatnonzero(wanted)]
+    out = np.zeros(S)
+    block = max(1, _VISIT_BLOCK_ENTRIES // max(1, live.size))
+    for b in range(0, targets.size, block):
+        tg = targets[b : b + block]
+        cols = np.arange(tg.size)
+        # M[:, j] is the not-yet-visited sub-distribution for target tg[j] (column layout
+        # so that each step is one sparse-times-dense product).
+        M = np.repeat(mu[:, None], tg.size, axis=1)
+        hit = M[tg, cols].copy()
+        M[tg, cols] = 0.0
+        for _ in range(H - 1):
+            M = P_T @ M
+            hit += M[tg, cols]
+            M[tg, cols] = 0.0
+        out[live[tg]] = hit
+    return np.clip(out, 0.0, 1.0)
+
+
+def sample_bound(
+    mdp: TabularMDP,
+    policy: Any,
+    *,
+    model: str,
+    horizon: int,
+    delta: float,
+    epsilon: float | None = None,
+    pi_min: float | None = None,
+) -> int:
+    """The number ``N`` of trajectories of ``H`` steps that the sample-complexity
+    theorems ask for, with the constants of their appendix proofs:
+
+    * OPT (``thr: sample OPT``, exact recovery w.p. ``1 - delta``):
+      ``N >= log(|S_E| / delta) / p``.
+    * MCE (``thr: sample MCE``, sup-norm error ``<= epsilon``):
+      ``N >= 16 log(4SA/delta) log(2SA/delta) / (epsilon^2 p pi_min')``.
+    * BIRL (``thr: sample BIRL``): ``N >= 33 log(8SA/delta) log(4SA/delta) /
+      (epsilon^2 p pi_min')``.
+
+    Here ``p = p_min^H`` (``eq: def p min``) is the smallest :func:`visit_probability`
+    over the support ``S_E`` (states reachable under ``policy``, terminal ones excluded
+    as in :func:`exact_centroid`).
+
+    Args:
+        mdp: the MDP ``M``.
+        policy: ``(S, A)`` expert policy; deterministic on the support for OPT.
+        model: ``"opt"``, ``"mce"`` or ``"birl"``.
+        horizon: trajectory length ``H >= 1``.
+        delta: failure probability in ``(0, 1)``.
+        epsilon: target sup-norm error in ``(0, 1)`` (MCE, BIRL; not used by OPT).
+        pi_min: the clipping threshold ``pi_min'`` (MCE, BIRL). The theorems need
+            ``min pi_E(a|s) >= pi_min'`` on the support; the default is that minimum
+            itself, the smallest valid bound.
+
+    Returns:
+        ``N`` as an int (rounded up).
+
+    Raises:
+        ValueError: on bad arguments, on an OPT policy that is not deterministic on the
+            support, on a ``pi_min`` above the expert's smallest probability, or when
+            some support state cannot be reached within ``horizon`` steps
+            (``p_min^H = 0``; ``H >= S`` always suffices, lemma ``lemma: positive pmin``).
+    """
+    if not isinstance(mdp, TabularMDP):
+        raise TypeError(f"mdp must be a TabularMDP, got {describe(mdp)}")
+    model = check_choice(model, MODELS, name="model")
+    pi = check_policy(policy, mdp.n_states, mdp.n_actions)
+    H = check_int(horizon, name="horizon", minimum=1)
+    delta = check_positive(delta, name="delta")
+    if not delta < 1.0:
+        raise ValueError(f"delta must lie in (0, 1), got {delta!r}")
+    S, A = mdp.n_states, mdp.n_actions
+    sup = support(mdp, pi) & ~mdp.terminal
+    n_sup = int(sup.sum())
+    if n_sup == 0:
+        raise ValueError(
+            "the expert's support is empty (every reachable state is terminal): nothing to estimate"
+        )
+    if model == "opt":
+        if epsilon is not None or pi_min is not None:
+            raise ValueError(
+                "epsilon and pi_min are not used by the OPT bound (thr: sample OPT recovers the "
+                f"centroid exactly), got epsilon={epsilon!r}, pi_min={pi_min!r}"
+            )
+        det = np.all((np.abs(pi) <= PROB_ATOL) | (np.abs(pi - 1.0) <= PROB_ATOL), axis=1)
+        if not det[sup].all():
+            s = int(np.flatnonzero(sup & ~det)[0])
+            raise ValueError(
+                f"policy must be deterministic on the support for model='opt' (thr: sample OPT), "
+                f"but state {s} has probabilities {np.round(pi[s], 6).tolist()}"
+            )
+    else:
+        if epsilon is None:
+            raise ValueError(f"epsilon is required for model={model!r}: the target sup-norm error in (0, 1)")
+        epsilon = check_positive(epsilon, name="epsilon")
+        if not epsilon < 1.0:
+            raise ValueError(f"epsilon must lie in (0, 1), got {epsilon!r}")
+        smallest = float(pi[sup].min())
+        if pi_min is None:
+            if smallest <= 0.0:
+                raise ValueError(
+                    f"the MCE/BIRL bounds need pi_E(a|s) > 0 on the support, but the smallest "
+                    f"probability there is {smallest}"
+                )
+            pi_min = smallest
+        else:
+            pi_min = _check_pi_min(pi_min)
+            if pi_min > smallest * (1.0 + 1e-12):
+                raise ValueError(
+                    f"pi_min must be at most the expert's smallest probability on the support "
+                    f"({smallest:.6g}) for the theorems to hold, got {pi_min!r}"
+                )
+    p = float(visit_probability(mdp, pi, horizon=H, states=np.flatnonzero(sup))[sup].min())
+    if p <= 0.0:
+        raise ValueError(
+            f"some support state is never visited within horizon={H} steps (p_min^H = 0): "
+            f"use horizon >= {S} (lemma: positive pmin)"
+        )
+    if model == "opt":
+        n = math.log(n_sup / delta) / p
+    elif model == "mce":
+        n = 16.0 * math.log(4 * S * A / delta) * math.log(2 * S * A / delta) / (epsilon**2 * p * pi_min)
+    else:
+        n = 33.0 * math.log(8 * S * A / delta) * math.log(4 * S * A / delta) / (epsilon**2 * p * pi_min)
+    # Round up, absorbing float noise just above an integer.
+    return max(1, math.ceil(n - 1e-9 * max(1.0, n)))
+
+
+# -- transfer -----------------------------------------------------------------------------
+def transfer(
+    demos: Demonstrations,
+    target_mdp: TabularMDP,
+    *,
+    model: str,
+    cost: Any = None,
+    budget: float | None = None,
+    pi_min: float = 1e-6,
+    first_visit: bool = False,
+) -> np.ndarray:
+    """Demonstrations in ``M`` to a policy in ``M'``: :func:`estimate_centroid`, then
+    :func:`centroid_gym.plan` on ``target_mdp`` (eq. ``avg case rewritten``), under the
+    cost budget when one is given.
+
+    Args:
+        demos: the expert's trajectories in ``M``.
+        target_mdp: ``M'`` (same states and actions, other dynamics, start or discount).
+        model: ``"opt"``, ``"mce"`` or ``"birl"``.
+        cost, budget: optional ``(S, A)`` cost and budget ``k`` of ``M'``.
+        pi_min: the clipping threshold of the MCE and BIRL estimators.
+        first_visit: the counting rule (see :func:`estimate_centroid`).
+
+    Returns:
+        ``(S, A)`` policy for ``M'``.
+
+    Raises:
+        ValueError: when the demonstrations' ``n_states`` or ``n_actions`` differ from
+            ``target_mdp``'s, and on every error of the two steps.
+    """
+    demos = _check_demos(demos)
+    if not isinstance(target_mdp, TabularMDP):
+        raise TypeError(f"target_mdp must be a TabularMDP, got {describe(target_mdp)}")
+    if (demos.n_states, demos.n_actions) != (target_mdp.n_states, target_mdp.n_actions):
+        raise ValueError(
+            f"demos has n_states={demos.n_states}, n_actions={demos.n_actions} but target_mdp has "
+            f"n_states={target_mdp.n_states}, n_actions={target_mdp.n_actions}: they must agree"
+        )
+    centroid = estimate_centroid(demos, model=model, pi_min=pi_min, first_visit=first_visit)
+    return plan(target_mdp, centroid.reward, cost=cost, budget=budget)

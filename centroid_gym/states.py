@@ -1,0 +1,113 @@
+"""Observations to state indices.
+
+The paper's estimators count visits of states ``s in {0, ..., S-1}``. A Gymnasium
+environment with a ``Discrete(n, start=k)`` observation space already observes one:
+state ``obs - k``. Anything else (MiniGrid's dictionaries, images, coordinates) needs a
+``state_fn(env, obs) -> int`` from the user. :func:`state_mapper` turns either into one
+checked function, shared by the recorder and the reward wrapper, so both index states
+the same way.
+"""
+
+from __future__ import annotations
+
+import operator
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from centroid_gym._checks import check_int, describe
+from centroid_gym.mdp import TabularMDP
+
+__all__ = ["StateFn", "state_mapper"]
+
+#: ``state_fn(env, obs) -> int``: the state index of an observation of ``env``.
+StateFn = Callable[[Any, Any], int]
+
+
+def state_mapper(
+    env: Any, state_fn: StateFn | None = None, *, n_states: int | None = None
+) -> tuple[Callable[[Any], int], int]:
+    """A checked map from ``env``'s observations to state indices, and the number of states.
+
+    Without ``state_fn`` the observation space must be ``gymnasium.spaces.Discrete``;
+    observation ``obs`` is state ``obs - space.start`` and ``S = space.n``.
+
+    With ``state_fn``, each observation is state ``state_fn(env, obs)``. The number of
+    states is ``n_states`` when given, else the size of the environment's tabular
+    model (:meth:`TabularMDP.from_env <centroid_gym.TabularMDP.from_env>`: a
+    ``tabular_model`` method along the wrapper chain, or a toy-text ``P`` table).
+
+    Args:
+        env: a Gymnasium environment (wrapped or not).
+        state_fn: optional ``state_fn(env, obs) -> int``.
+        n_states: the number of states ``S``; checked against the space when
+            ``state_fn`` is not given.
+
+    Returns:
+        ``(to_state, S)`` where ``to_state(obs)`` returns an ``int`` in ``[0, S)``.
+        ``to_state`` raises ``ValueError`` naming ``state_fn`` (or the observation) when
+        a state falls outside that range, and ``TypeError`` when it is not an integer.
+
+    Raises:
+        TypeError: if the observation space is not ``Discrete`` and no ``state_fn`` is
+            given, if ``state_fn`` is not callable, or if ``S`` cannot be found.
+        ValueError: if ``n_states`` is < 1 or disagrees with a ``Discrete`` space.
+    """
+    if n_states is not None:
+        n_states = check_int(n_states, name="n_states", minimum=1)
+    if state_fn is None:
+        space = getattr(env, "observation_space", None)
+        if not isinstance(space, spaces.Discrete):
+            raise TypeError(
+                "state_fn is required when the observation space is not gymnasium.spaces.Discrete: "
+                f"pass state_fn(env, obs) -> int; the observation space is {space!r}"
+            )
+        n, start = int(space.n), int(space.start)
+        if n_states is not None and n_states != n:
+            raise ValueError(f"n_states must equal the Discrete space's n = {n}, got {n_states}")
+        return _discrete_mapper(n, start), n
+    if not callable(state_fn):
+        raise TypeError(f"state_fn must be callable as state_fn(env, obs) -> int, got {describe(state_fn)}")
+    if n_states is None:
+        try:
+            n_states = TabularMDP.from_env(env).mdp.n_states
+        except TypeError as exc:
+            raise TypeError(
+                "n_states is required with a state_fn when the environment has no tabular model "
+                f"(no tabular_model() method and no toy-text P table): {exc}"
+            ) from exc
+    return _custom_mapper(env, state_fn, n_states), n_states
+
+
+def _discrete_mapper(n: int, start: int) -> Callable[[Any], int]:
+    def to_state(obs: Any) -> int:
+        try:
+            s = operator.index(obs) - start
+        except TypeError:
+            msg = f"observation must be an integer of the Discrete space, got {describe(obs)}"
+            raise TypeError(msg) from None
+        if not 0 <= s < n:
+            raise ValueError(
+                f"observation must lie in the Discrete space [{start}, {start + n}), got {obs!r}"
+            )
+        return s
+
+    return to_state
+
+
+def _custom_mapper(env: Any, state_fn: StateFn, n: int) -> Callable[[Any], int]:
+    def to_state(obs: Any) -> int:
+        s = state_fn(env, obs)
+        if isinstance(s, bool) or not isinstance(s, int | np.integer):
+            if isinstance(s, np.ndarray) and s.shape == () and np.issubdtype(s.dtype, np.integer):
+                s = s.item()
+            else:
+                raise TypeError(f"state_fn must return an integer state, got {describe(s)}")
+        s = int(s)
+        if not 0 <= s < n:
+            raise ValueError(f"state_fn returned state {s}, outside [0, {n}) (n_states = {n})")
+        return s
+
+    return to_state

@@ -1,0 +1,107 @@
+"""A Gymnasium wrapper that replaces the environment's reward by a tabular reward.
+
+:class:`CentroidReward` hands a recovered reward (a :class:`~centroid_gym.Centroid` or
+any ``(S, A)`` array) to an agent that learns in an environment, typically the changed
+environment ``M'`` of a transfer. The environment's own reward stays visible in
+``info["original_reward"]``; place Stable-Baselines3's ``Monitor`` (or any evaluation
+wrapper) *inside* this one to log the true return.
+"""
+
+from __future__ import annotations
+
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from centroid_gym._checks import as_float_array
+from centroid_gym.centroids import Centroid
+from centroid_gym.states import StateFn, state_mapper
+
+__all__ = ["CentroidReward"]
+
+
+class CentroidReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """Replace the reward of each step by ``reward[s, a]``.
+
+    ``s`` is the state in which action ``a`` was taken: the state of the observation
+    returned by the previous ``reset`` or ``step``. The reward of the step that
+    terminates is the reward of the last action; the terminal state reached takes no
+    action and earns nothing, exactly the termination convention of
+    :mod:`centroid_gym.mdp` under which the planners value the same reward. The
+    environment's reward is kept in ``info["original_reward"]`` (the info dict of the
+    inner environment, updated in place).
+
+    Args:
+        env: an environment with a ``Discrete`` action space.
+        reward: a :class:`~centroid_gym.Centroid` or an ``(S, A)`` array of finite
+            rewards, ``S`` the number of states of ``env`` (see ``state_fn``) and ``A``
+            its number of actions (action ``a`` of ``Discrete(A, start=k)`` is column
+            ``a - k``).
+        state_fn: optional ``state_fn(env, obs) -> int`` for observation spaces that are
+            not ``Discrete`` (see :func:`centroid_gym.state_mapper`).
+
+    Raises:
+        TypeError: if the action space is not ``Discrete`` or the reward is not an array.
+        ValueError: if the reward's shape does not match ``(S, A)`` of the environment,
+            or holds NaN or infinite values.
+    """
+
+    def __init__(
+        self, env: gym.Env, reward: Centroid | np.ndarray, *, state_fn: StateFn | None = None
+    ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, reward=reward, state_fn=state_fn)
+        gym.Wrapper.__init__(self, env)
+        if not isinstance(env.action_space, spaces.Discrete):
+            raise TypeError(
+                f"CentroidReward needs a Discrete action space, got {env.action_space!r}"
+            )
+        table = reward.reward if isinstance(reward, Centroid) else reward
+        table = as_float_array(table, name="reward")
+        to_state, n_states = state_mapper(env, state_fn)
+        n_actions = int(env.action_space.n)
+        if table.shape != (n_states, n_actions):
+            raise ValueError(
+                f"reward must have shape (n_states, n_actions) = ({n_states}, {n_actions}) to match "
+                f"the environment, got shape {table.shape}"
+            )
+        self._table = table
+        self._table.setflags(write=False)
+        # Nested Python lists: indexing them is several times faster than a numpy scalar
+        # lookup, and this sits on every step.
+        self._rows: list[list[float]] = table.tolist()
+        self._to_state = to_state
+        self._action_start = int(env.action_space.start)
+        self._state: int | None = None
+
+    @property
+    def reward_table(self) -> np.ndarray:
+        """The ``(S, A)`` reward in use (read-only)."""
+        return self._table
+
+    @property
+    def state(self) -> int | None:
+        """The state of the last observation (``None`` before the first reset)."""
+        return self._state
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict]:
+        """Reset the environment and remember the state of the first observation."""
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._state = self._to_state(obs)
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Step, and return ``reward[s, action]`` for the state ``s`` the action was taken in."""
+        s = self._state
+        if s is None:
+            raise RuntimeError("CentroidReward.step() called before reset()")
+        obs, original, terminated, truncated, info = self.env.step(action)
+        a = int(action) - self._action_start
+        info["original_reward"] = original
+        self._state = self._to_state(obs)
+        return obs, self._rows[s][a], terminated, truncated, info
+
+    def __repr__(self) -> str:
+        S, A = self._table.shape
+        return f"<CentroidReward{S}x{A}{self.env}>"

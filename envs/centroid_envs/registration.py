@@ -1,0 +1,80 @@
+"""The registered environments of the suite (namespace ``centroid_gym/``) and their
+natural source/target pairs."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+
+from centroid_envs.toy_text import FROZEN_LAKE_SHIFTED_MAP
+
+__all__ = ["ENV_IDS", "PAIRS", "make_pair", "register_envs"]
+
+_FL = "centroid_envs.toy_text:FrozenLakeTabularEnv"
+_CW = "centroid_envs.toy_text:CliffWalkingTabularEnv"
+_TX = "centroid_envs.toy_text:TaxiTabularEnv"
+_GW = "centroid_envs.gridworld:GridWorldEnv"
+
+#: id -> (entry point, keyword arguments, max_episode_steps).
+_SPECS: dict[str, tuple[str, dict[str, Any], int | None]] = {
+    "centroid_gym/GridWorld-v0": (_GW, {}, 100),
+    "centroid_gym/GridWorld-reversed-v0": (_GW, {"reversed": True}, 100),
+    "centroid_gym/FrozenLake-source-v0": (_FL, {"map_name": "4x4", "is_slippery": False}, 100),
+    "centroid_gym/FrozenLake-target-v0": (
+        _FL,
+        {"map_name": "4x4", "is_slippery": True, "success_rate": 1.0 / 3.0},
+        100,
+    ),
+    "centroid_gym/FrozenLakeMap-source-v0": (_FL, {"map_name": "4x4", "is_slippery": False}, 100),
+    "centroid_gym/FrozenLakeMap-target-v0": (
+        _FL,
+        {"desc": list(FROZEN_LAKE_SHIFTED_MAP), "map_name": None, "is_slippery": False},
+        100,
+    ),
+    "centroid_gym/CliffWalking-source-v0": (_CW, {"is_slippery": False}, None),
+    "centroid_gym/CliffWalking-target-v0": (_CW, {"is_slippery": True}, None),
+    "centroid_gym/Taxi-source-v0": (_TX, {"is_rainy": False}, 200),
+    "centroid_gym/Taxi-target-v0": (_TX, {"is_rainy": True}, 200),
+}
+
+#: Every registered id.
+ENV_IDS: tuple[str, ...] = tuple(_SPECS)
+
+#: Pair name -> (source id, target id). ``"distshift"`` is MiniGrid's DistShift1 ->
+#: DistShift2 through :class:`~centroid_envs.MiniGridTabular` (see :func:`make_pair`).
+PAIRS: dict[str, tuple[str, str]] = {
+    "gridworld": ("centroid_gym/GridWorld-v0", "centroid_gym/GridWorld-reversed-v0"),
+    "frozenlake": ("centroid_gym/FrozenLake-source-v0", "centroid_gym/FrozenLake-target-v0"),
+    "frozenlake-map": ("centroid_gym/FrozenLakeMap-source-v0", "centroid_gym/FrozenLakeMap-target-v0"),
+    "cliffwalking": ("centroid_gym/CliffWalking-source-v0", "centroid_gym/CliffWalking-target-v0"),
+    "taxi": ("centroid_gym/Taxi-source-v0", "centroid_gym/Taxi-target-v0"),
+    "distshift": ("MiniGrid-DistShift1-v0", "MiniGrid-DistShift2-v0"),
+}
+
+
+def register_envs() -> None:
+    """Register every environment of the suite with Gymnasium (idempotent)."""
+    for env_id, (entry_point, kwargs, max_steps) in _SPECS.items():
+        if env_id not in gym.registry:
+            gym.register(env_id, entry_point=entry_point, kwargs=kwargs, max_episode_steps=max_steps)
+
+
+def make_pair(name: str, **kwargs: Any) -> tuple[gym.Env, gym.Env]:
+    """The source ``M`` and target ``M'`` environments of a named pair (see :data:`PAIRS`).
+
+    ``kwargs`` go to both ``gym.make`` calls (``render_mode=...``, or for ``"gridworld"``
+    any option of :class:`~centroid_envs.GridWorldEnv`, such as ``size`` or ``start``).
+    Both environments have a ``tabular_model()`` and share their state indices.
+    """
+    if name not in PAIRS:
+        raise ValueError(f"name must be one of {', '.join(map(repr, PAIRS))}, got {name!r}")
+    source_id, target_id = PAIRS[name]
+    if name == "distshift":
+        import minigrid  # noqa: F401  (registers the MiniGrid ids)
+
+        from centroid_envs.minigrid_tabular import MiniGridTabular
+
+        return MiniGridTabular(gym.make(source_id, **kwargs)), MiniGridTabular(gym.make(target_id, **kwargs))
+    register_envs()
+    return gym.make(source_id, **kwargs), gym.make(target_id, **kwargs)

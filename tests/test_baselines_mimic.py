@@ -1,0 +1,140 @@
+"""MIMIC: exact reproduction when M' = M, optimality against brute force under a cost
+constraint, the empirical occupancy, and bad inputs."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+import centroid_gym as cg
+from centroid_gym.baselines import empirical_occupancy, mimic
+
+
+def grid(rows: int, cols: int, *, gamma: float = 0.9, start: int = 0, n_actions: int = 5,
+         reverse: bool = False) -> cg.TabularMDP:
+    """Deterministic grid, actions left/right/up/down(/stay), walls; ``reverse`` flips arrows."""
+    S = rows * cols
+    r, c = np.divmod(np.arange(S), cols)
+    moves = np.array([(0, -1), (0, 1), (-1, 0), (1, 0), (0, 0)])[:n_actions]
+    if reverse:
+        moves = moves * np.array([[-1]])
+    nr = np.clip(r[:, None] + moves[:, 0], 0, rows - 1)
+    nc = np.clip(c[:, None] + moves[:, 1], 0, cols - 1)
+    P = np.zeros((S, n_actions, S))
+    P[np.arange(S)[:, None], np.arange(n_actions), nr * cols + nc] = 1.0
+    return cg.TabularMDP(P, np.eye(S)[start], gamma)
+
+
+def rollouts(mdp: cg.TabularMDP, policy: np.ndarray, *, n: int, horizon: int, seed: int) -> cg.Demonstrations:
+    rng = np.random.default_rng(seed)
+    P = mdp.dense_transitions()
+    S, A = mdp.n_states, mdp.n_actions
+    s = rng.choice(S, size=n, p=mdp.initial)
+    states, actions = np.zeros((n, horizon), np.int64), np.zeros((n, horizon), np.int64)
+    for t in range(horizon):
+        a = (rng.random(n)[:, None] > np.cumsum(policy[s], axis=1)).sum(axis=1).clip(max=A - 1)
+        states[:, t], actions[:, t] = s, a
+        s = (rng.random(n)[:, None] > np.cumsum(P[s, a], axis=1)).sum(axis=1).clip(max=S - 1)
+    return cg.Demonstrations(states.ravel(), actions.ravel(), np.arange(n + 1) * horizon, S, A)
+
+
+def boltzmann_expert(mdp: cg.TabularMDP, seed: int) -> np.ndarray:
+    r = np.random.default_rng(seed).uniform(-1, 1, (mdp.n_states, mdp.n_actions))
+    _, Q = cg.value_iteration(mdp, r)
+    return cg.boltzmann_policy(Q, temperature=0.5)
+
+
+def test_same_mdp_reproduces_the_expert():
+    mdp = grid(3, 3)
+    pi = boltzmann_expert(mdp, seed=0)
+    d_E = cg.occupancy(mdp, pi)
+    res = mimic(mdp, d_E)
+    assert res.distance < 1e-8
+    on = cg.support(mdp, pi)
+    np.testing.assert_allclose(res.policy[on], pi[on], atol=1e-7)
+    # The LP's d is the occupancy of the policy it returns.
+    np.testing.assert_allclose(cg.occupancy(mdp, res.policy), res.occupancy, atol=1e-8)
+
+
+def test_same_mdp_deterministic_expert_with_partial_support():
+    mdp = grid(3, 4)
+    goal = np.zeros((12, 5))
+    goal[6] = 1.0
+    pi = cg.plan(mdp, goal)
+    on = cg.support(mdp, pi)
+    assert on.sum() < 12
+    res = mimic(mdp, cg.occupancy(mdp, pi))
+    assert res.distance < 1e-8
+    np.testing.assert_allclose(res.policy[on], pi[on], atol=1e-7)
+
+
+def test_constrained_is_no_worse_than_any_feasible_deterministic_policy():
+    source = grid(2, 3, gamma=0.8, n_actions=4)
+    target = grid(2, 3, gamma=0.85, start=2, n_actions=4, reverse=True)
+    pi = boltzmann_expert(source, seed=1)
+    d_E = cg.occupancy(source, pi)
+    cost = np.zeros((6, 4))
+    cost[1] = 1.0  # the top-middle cell costs 1 on every action
+    budget = 0.6
+    res = mimic(target, d_E, cost=cost, budget=budget)
+    # The MIMIC policy keeps the budget.
+    assert (cg.occupancy(target, res.policy) * cost).sum() / (1 - 0.85) <= budget + 1e-7
+    # Brute force over the 4^6 deterministic policies of the target.
+    S, A, g = 6, 4, target.gamma
+    P = target.dense_transitions()
+    choices = np.array(list(itertools.product(range(A), repeat=S)))
+    M = np.eye(S) - g * P[np.arange(S), choices]
+    mu = np.broadcast_to(target.initial, (len(choices), S))[..., None]
+    d_s = (1 - g) * np.linalg.solve(np.transpose(M, (0, 2, 1)), mu)[..., 0]
+    d = np.zeros((len(choices), S, A))
+    d[np.arange(len(choices))[:, None], np.arange(S), choices] = d_s
+    feasible = (d * cost).sum(axis=(1, 2)) / (1 - g) <= budget
+    assert 0 < feasible.sum() < len(choices)  # the constraint binds
+    best = np.abs(d[feasible] - d_E).sum(axis=(1, 2)).min()
+    assert res.distance <= best + 1e-8
+    # Dropping the constraint can only bring the occupancy closer.
+    assert mimic(target, d_E).distance <= res.distance + 1e-9
+
+
+def test_empirical_occupancy_hand_computed():
+    demos = cg.Demonstrations([0, 1, 1, 2], [1, 0, 1, 0], [0, 3, 4], 3, 2)
+    g = 0.5
+    w = {(0, 1): 1.0, (1, 0): g, (1, 1): g**2, (2, 0): 1.0}
+    expected = np.zeros((3, 2))
+    for (s, a), v in w.items():
+        expected[s, a] += v
+    np.testing.assert_allclose(empirical_occupancy(demos, gamma=g), expected / expected.sum())
+
+
+def test_from_demonstrations_approaches_the_exact_answer():
+    mdp = grid(3, 3)
+    pi = boltzmann_expert(mdp, seed=2)
+    demos = rollouts(mdp, pi, n=3000, horizon=60, seed=3)
+    d_hat = empirical_occupancy(demos, gamma=mdp.gamma)
+    assert np.abs(d_hat - cg.occupancy(mdp, pi)).sum() < 0.05
+    res = mimic(mdp, demos, gamma=mdp.gamma)
+    np.testing.assert_allclose(res.expert_occupancy, d_hat)
+    assert res.distance < 0.05
+
+
+def test_bad_inputs():
+    mdp = grid(2, 2)
+    pi = np.full((4, 5), 0.2)
+    d_E = cg.occupancy(mdp, pi)
+    other = cg.Demonstrations([0, 1], [0, 0], [0, 2], 9, 5)
+    with pytest.raises(ValueError, match=r"disagree: the demonstrations have \(n_states, n_actions\) = \(9, 5\)"):
+        mimic(mdp, other, gamma=0.9)
+    demos = cg.Demonstrations([0, 1], [0, 0], [0, 2], 4, 5)
+    with pytest.raises(ValueError, match="gamma is required"):
+        mimic(mdp, demos)
+    cost = np.ones((4, 5))
+    with pytest.raises(ValueError, match=r"budget 0.5 is infeasible: no policy .* below 1"):
+        mimic(mdp, d_E, cost=cost, budget=0.5)
+    with pytest.raises(ValueError, match="cost without a budget"):
+        mimic(mdp, d_E, cost=cost)
+    with pytest.raises(ValueError, match="must sum to 1"):
+        mimic(mdp, 2 * d_E)
+    with pytest.raises(ValueError, match=r"expert must have shape \(4, 5\)"):
+        mimic(mdp, d_E[:3])

@@ -1,0 +1,145 @@
+"""Transfer metrics on small MDPs whose answers are known by hand."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import centroid_gym as cg
+from centroid_gym.evaluation import (
+    constraint_violation,
+    expected_cost,
+    expected_suboptimality,
+    normalized_suboptimality,
+    occupancy_l1,
+    policy_value,
+)
+
+
+def two_arms(gamma: float = 0.5) -> cg.TabularMDP:
+    """One state, two actions, both stay: V^pi = (pi . r) / (1 - gamma)."""
+    return cg.TabularMDP(np.ones((1, 2, 1)), np.array([1.0]), gamma)
+
+
+def line(n: int = 4, gamma: float = 0.9) -> cg.TabularMDP:
+    """States 0..n-1 on a line, actions 0 left, 1 right (walls at both ends); start 0."""
+    s = np.arange(n)
+    P = np.zeros((n, 2, n))
+    P[s, 0, np.maximum(s - 1, 0)] = 1.0
+    P[s, 1, np.minimum(s + 1, n - 1)] = 1.0
+    return cg.TabularMDP(P, np.eye(n)[0], gamma)
+
+
+def test_policy_value_closed_form():
+    mdp = two_arms(0.5)
+    r = np.array([[1.0, 3.0]])
+    assert policy_value(mdp, np.array([[0.25, 0.75]]), r) == pytest.approx((0.25 + 2.25) / 0.5)
+
+
+def test_normalized_suboptimality_scale():
+    mdp = two_arms(0.5)
+    r = np.array([[1.0, 3.0]])
+    assert normalized_suboptimality(mdp, np.array([[0.0, 1.0]]), r) == pytest.approx(0.0)
+    assert normalized_suboptimality(mdp, np.array([[0.5, 0.5]]), r) == pytest.approx(1.0)
+    assert normalized_suboptimality(mdp, np.array([[1.0, 0.0]]), r) == pytest.approx(2.0)
+    # Invariant to positive rescaling and shifting of the reward.
+    assert normalized_suboptimality(mdp, np.array([[0.8, 0.2]]), 5 * r - 7) == pytest.approx(1.6)
+    # Undefined scale when every policy is optimal.
+    assert np.isnan(normalized_suboptimality(mdp, np.array([[1.0, 0.0]]), np.ones((1, 2))))
+
+
+def test_constrained_oracle_is_the_reference():
+    # Going right pays most at the end of the line, but state 2 is forbidden: the
+    # constrained oracle stays home (0.5 a step), so staying has suboptimality 0 under
+    # the budget; the uniform policy breaks the budget and earns 3.52 < 5.
+    mdp = line(4, 0.9)
+    r = np.zeros((4, 2))
+    r[0], r[3] = 0.5, 1.0
+    cost = np.zeros((4, 2))
+    cost[2] = 1.0
+    left = np.tile([1.0, 0.0], (4, 1))
+    right = np.tile([0.0, 1.0], (4, 1))
+    unconstrained = normalized_suboptimality(mdp, left, r)
+    assert unconstrained == pytest.approx((7.79 - 5.0) / (7.79 - 3.5157563025210083))
+    assert normalized_suboptimality(mdp, left, r, cost=cost, budget=0.0) == pytest.approx(0.0, abs=1e-9)
+    # Breaking the constraint to reach the reward beats the constrained oracle.
+    assert normalized_suboptimality(mdp, right, r, cost=cost, budget=0.0) < 0.0
+
+
+def test_constraint_violation_and_cost():
+    mdp = line(4, 0.9)
+    cost = np.zeros((4, 2))
+    cost[1] = 1.0
+    right = np.tile([0.0, 1.0], (4, 1))
+    # Right from 0: in state 1 at t = 1 only, so V(c) = gamma.
+    assert expected_cost(mdp, right, cost) == pytest.approx(0.9)
+    assert constraint_violation(mdp, right, cost, 0.5) == pytest.approx(0.4)
+    assert constraint_violation(mdp, right, cost, 1.0) == 0.0
+    with pytest.raises(TypeError, match="budget"):
+        constraint_violation(mdp, right, cost, "1")
+
+
+def test_terminal_states_earn_nothing():
+    P = np.zeros((2, 1, 2))
+    P[0, 0, 1] = 1.0
+    P[1, 0, 1] = 1.0
+    mdp = cg.TabularMDP(P, np.array([1.0, 0.0]), 0.5, terminal=np.array([False, True]))
+    assert policy_value(mdp, np.ones((2, 1)), np.array([[1.0], [100.0]])) == pytest.approx(1.0)
+
+
+def test_expected_suboptimality_is_zero_for_the_plan_on_the_mean():
+    rng = np.random.default_rng(0)
+    mdp = line(5, 0.8)
+    base = rng.normal(size=(5, 2))
+    draws = base + rng.normal(scale=0.3, size=(400, 5, 2))
+    best = cg.plan(mdp, draws.mean(axis=0))
+    est = expected_suboptimality(mdp, best, draws)
+    assert est.mean == pytest.approx(0.0, abs=1e-12) and est.stderr >= 0.0
+    uniform = np.full((5, 2), 0.5)
+    est_u = expected_suboptimality(mdp, uniform, draws)
+    assert est_u.mean == pytest.approx(1.0)
+    # Equals the normalised suboptimality under the mean reward (values are linear).
+    other = np.tile([0.7, 0.3], (5, 1))
+    est_o = expected_suboptimality(mdp, other, draws)
+    assert est_o.mean == pytest.approx(normalized_suboptimality(mdp, other, draws.mean(axis=0)))
+    # The standard error is the spread of the per-draw gaps over sqrt(n).
+    d_gap = cg.occupancy(mdp, best) - cg.occupancy(mdp, other)
+    gaps = np.einsum("nsa,sa->n", draws, d_gap) / 0.2
+    scale = float(((cg.occupancy(mdp, best) - cg.occupancy(mdp, uniform)) * draws.mean(0)).sum()) / 0.2
+    assert est_o.stderr == pytest.approx(gaps.std(ddof=1) / np.sqrt(400) / scale)
+
+
+def test_occupancy_l1():
+    mdp = line(4, 0.5)
+    right = np.tile([0.0, 1.0], (4, 1))
+    left = np.tile([1.0, 0.0], (4, 1))
+    assert occupancy_l1(mdp, right, mdp, right) == pytest.approx(0.0)
+    # left stays in (0, left) forever; right puts 1/2 on (0, right): disjoint but for
+    # state 0 under different actions, so the distance is 2.
+    assert occupancy_l1(mdp, left, mdp, right) == pytest.approx(2.0)
+    # Reversed actions in the target: "left" there visits the states "right" visits
+    # here, but the distance is over state-action pairs, so it stays 2; replaying the
+    # label "right" visits other states.
+    reversed_mdp = cg.TabularMDP(mdp.dense_transitions()[:, ::-1], mdp.initial, 0.5)
+    np.testing.assert_allclose(
+        cg.occupancy(reversed_mdp, left).sum(1), cg.occupancy(mdp, right).sum(1), atol=1e-12
+    )
+    assert occupancy_l1(reversed_mdp, left, mdp, right) == pytest.approx(2.0)
+    assert occupancy_l1(reversed_mdp, right, mdp, right) == pytest.approx(
+        np.abs(cg.occupancy(reversed_mdp, right) - cg.occupancy(mdp, right)).sum()
+    )
+    assert 0.4 < occupancy_l1(reversed_mdp, right, mdp, right) < 2.0
+
+
+def test_bad_input_names_the_argument():
+    mdp = line(4)
+    with pytest.raises(TypeError, match="mdp"):
+        policy_value("mdp", np.full((4, 2), 0.5), np.zeros((4, 2)))
+    with pytest.raises(ValueError, match="reward"):
+        normalized_suboptimality(mdp, np.full((4, 2), 0.5), np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="rewards"):
+        expected_suboptimality(mdp, np.full((4, 2), 0.5), np.zeros((1, 4, 2)))
+    with pytest.raises(ValueError, match="policy"):
+        expected_suboptimality(mdp, np.ones((4, 2)), np.zeros((3, 4, 2)))
+    with pytest.raises(ValueError, match="same states"):
+        occupancy_l1(mdp, np.full((4, 2), 0.5), line(3), np.full((3, 2), 0.5))

@@ -1,0 +1,142 @@
+"""Plotting: the figures are real images whose pixels depend on what is drawn."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from matplotlib.image import imread
+
+import centroid_gym as cg
+from centroid_gym.plotting import (
+    PolicyPanel,
+    draw_policy,
+    plot_bars,
+    plot_curves,
+    plot_policy_panels,
+    save_figure,
+)
+
+
+def grid_mdp(size: int = 5, gamma: float = 0.9) -> cg.TabularMDP:
+    """Deterministic grid, actions left, right, up, down, stay; start in cell 0."""
+    S = size * size
+    r, c = np.divmod(np.arange(S), size)
+    moves = [(0, -1), (0, 1), (-1, 0), (1, 0), (0, 0)]
+    P = np.zeros((S, 5, S))
+    for a, (dr, dc) in enumerate(moves):
+        P[np.arange(S), a, np.clip(r + dr, 0, size - 1) * size + np.clip(c + dc, 0, size - 1)] = 1.0
+    return cg.TabularMDP(P, np.eye(S)[0], gamma)
+
+
+def render(tmp_path, name: str, panels, shape=(5, 5)) -> np.ndarray:
+    path = plot_policy_panels(panels, shape=shape, path=tmp_path / name)
+    assert path is not None
+    return imread(tmp_path / name)
+
+
+def one_hot(S: int, actions: np.ndarray) -> np.ndarray:
+    pi = np.zeros((S, 5))
+    pi[np.arange(S), actions] = 1.0
+    return pi
+
+
+def test_different_policies_give_different_pixels(tmp_path):
+    S = 25
+    right, down = one_hot(S, np.full(S, 1)), one_hot(S, np.full(S, 3))
+    a = render(tmp_path, "right.png", [PolicyPanel(right, "right")])
+    b = render(tmp_path, "down.png", [PolicyPanel(down, "right")])
+    assert a.shape == b.shape
+    assert a.std() > 0.05  # not a blank canvas
+    assert np.abs(a - b).sum() > 100.0
+
+
+def test_partial_policy_is_blank_outside_its_domain(tmp_path):
+    S = 25
+    pi = one_hot(S, np.full(S, 1))
+    full = render(tmp_path, "full.png", [PolicyPanel(pi)])
+    domain = np.zeros(S, dtype=bool)
+    domain[:5] = True
+    partial = render(tmp_path, "partial.png", [PolicyPanel(pi, domain=domain)])
+    empty = render(tmp_path, "empty.png", [PolicyPanel(pi, domain=np.zeros(S, dtype=bool))])
+    # Fewer arrows: darker pixels strictly decrease with the domain.
+    ink = [float((img[..., :3].mean(axis=2) < 0.5).sum()) for img in (full, partial, empty)]
+    assert ink[0] > ink[1] > ink[2]
+
+
+def test_probability_sets_arrow_size(tmp_path):
+    S = 25
+    strong = one_hot(S, np.full(S, 1))
+    weak = np.full((S, 5), 0.1)
+    weak[:, 1] = 0.6
+    ink = []
+    for name, pi in (("strong.png", strong), ("weak.png", weak)):
+        img = render(tmp_path, name, [PolicyPanel(pi)])
+        ink.append(float((img[..., :3].mean(axis=2) < 0.5).sum()))
+    assert ink[0] != ink[1]
+
+
+def test_start_red_forbidden_brown_and_occupancy_shading(tmp_path):
+    mdp = grid_mdp()
+    reward = np.zeros((25, 5))
+    reward[12] = 1.0
+    pi = cg.plan(mdp, reward)
+    forbidden = np.zeros(25, dtype=bool)
+    forbidden[[3, 8]] = True
+    img = render(
+        tmp_path,
+        "marks.png",
+        [PolicyPanel(pi, "a", occupancy=cg.occupancy(mdp, pi), start=mdp.initial, forbidden=forbidden)],
+    )
+    rgb = img[..., :3]
+    red = (rgb[..., 0] > 0.75) & (rgb[..., 1] < 0.35) & (rgb[..., 2] < 0.35)
+    brown = (np.abs(rgb[..., 0] - 0.55) < 0.12) & (np.abs(rgb[..., 1] - 0.36) < 0.12) & (rgb[..., 2] < 0.42)
+    blue = (rgb[..., 2] > 0.5) & (rgb[..., 0] < 0.35)  # a dark-blue cell: high occupancy
+    assert red.sum() > 50 and brown.sum() > 100 and blue.sum() > 50
+
+
+def test_panels_in_a_row_are_wider(tmp_path):
+    pi = one_hot(25, np.zeros(25, dtype=np.int64))
+    one = render(tmp_path, "one.png", [PolicyPanel(pi, "x")])
+    three = render(tmp_path, "three.png", [PolicyPanel(pi, t) for t in "abc"])
+    assert three.shape[1] > 2.5 * one.shape[1] and abs(three.shape[0] - one.shape[0]) < 0.2 * one.shape[0]
+
+
+def test_curves_and_bars_depend_on_data(tmp_path):
+    x = np.array([1.0, 10.0, 100.0])
+    plot_curves({"err": (x, 1 / x), "bound": (x, 2 / x)}, xlabel="N", ylabel="e", logx=True, logy=True,
+                dashed=["bound"], path=tmp_path / "c1.png")
+    plot_curves({"err": (x, 1 / x, 0.1 / x)}, xlabel="N", ylabel="e", logx=True, logy=True,
+                path=tmp_path / "c2.png")
+    a, b = imread(tmp_path / "c1.png"), imread(tmp_path / "c2.png")
+    assert a.shape != b.shape or np.abs(a - b).sum() > 10
+    plot_bars({"s1": {"m1": 0.2, "m2": 0.8}}, ylabel="v", path=tmp_path / "b1.png")
+    plot_bars({"s1": {"m1": 0.9, "m2": 0.1}}, ylabel="v", path=tmp_path / "b2.png")
+    a, b = imread(tmp_path / "b1.png"), imread(tmp_path / "b2.png")
+    assert a.shape == b.shape and np.abs(a - b).sum() > 10
+
+
+def test_save_is_atomic_and_leaves_no_temporary_file(tmp_path):
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots()
+    draw_policy(ax, one_hot(4, np.array([0, 1, 2, 3])), shape=(2, 2))
+    save_figure(fig, tmp_path / "x.png")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.png"]
+    assert (tmp_path / "x.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_bad_input_names_the_argument():
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots()
+    with pytest.raises(ValueError, match="policy"):
+        draw_policy(ax, np.ones((4, 5)), shape=(2, 2))
+    with pytest.raises(ValueError, match="forbidden"):
+        draw_policy(ax, np.full((4, 5), 0.2), shape=(2, 2), forbidden=np.zeros(3, dtype=bool))
+    with pytest.raises(ValueError, match="occupancy"):
+        draw_policy(ax, np.full((4, 5), 0.2), shape=(2, 2), occupancy=np.ones(5))
+    with pytest.raises(ValueError, match="panels"):
+        plot_policy_panels([], shape=(2, 2))
+    with pytest.raises(TypeError, match=r"panels\[0\]"):
+        plot_policy_panels([np.zeros((4, 5))], shape=(2, 2))
+    plt.close(fig)
