@@ -20,10 +20,19 @@ beside it, and prints the tables.
   undiscounted forward pass until the goal absorbs the mass, so it needs one). Its
   model is state-only rewards and undiscounted; ours state-action and discounted: the
   work per gradient step (a policy from a reward, then its visitation) is what is
-  compared. Target: ours at least 10x faster.
+  compared, with the same learning rate (plain gradient ascent on visitation counts).
+  Target: ours at least 10x faster.
+* One BLAS thread (``OPENBLAS_NUM_THREADS=1`` unless set): on a small shared machine
+  threaded OpenBLAS makes small dense solves 10-30x slower.
 """
 
 from __future__ import annotations
+
+import os
+
+# One BLAS thread: on a small shared machine, threaded OpenBLAS makes a 144 x 144 solve
+# 10-30x slower. Set before numpy is imported; both sides of every ratio share it.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
 import statistics
@@ -43,6 +52,10 @@ from centroid_gym.baselines import bc_transfer, best_case, maxent_irl, mimic, po
 
 GAMMA, BETA, DELTA = 0.9, 1.0, 0.05
 MAXENT_STEPS = 200
+#: The learning rate of both MaxEnt implementations in their comparison: both take plain
+#: gradient-ascent steps on visitation counts; irl-maxent's backward pass overflows on
+#: 12x12 at rates much larger than this.
+MAXENT_COMPARE_LR = 0.005
 
 
 def rollouts(mdp: cg.TabularMDP, policy: np.ndarray, *, n: int, horizon: int, seed: int) -> cg.Demonstrations:
@@ -119,16 +132,20 @@ def time_baselines(size: int, *, repeats: int, pw_samples: int, pw_repeats: int)
 
 
 def terminal_grid(size: int) -> tuple[cg.TabularMDP, np.ndarray]:
-    """The gridworld with its goal (bottom-right) terminal, and ``p[from, to, action]``."""
+    """The gridworld with its goal (bottom-right) terminal, as each library models it:
+    ours absorbing (the termination convention), and ``p[from, to, action]`` of the grid
+    itself for ``irl-maxent``, which cuts the goal's outgoing transitions in its forward
+    pass and needs them in its backward pass."""
     env = GridWorldEnv(size=size)
     S, A = size * size, 5
     goal = S - 1
-    nxt = env.next_state.copy()
-    nxt[goal] = goal
     P = np.zeros((S, A, S))
-    P[np.arange(S)[:, None], np.arange(A), nxt] = 1.0
+    P[np.arange(S)[:, None], np.arange(A), env.next_state] = 1.0
+    p_transition = np.transpose(P, (0, 2, 1)).copy()
+    P[goal] = 0.0
+    P[goal, :, goal] = 1.0
     mdp = cg.TabularMDP(P, np.eye(S)[0], GAMMA, terminal=np.arange(S) == goal)
-    return mdp, np.transpose(P, (0, 2, 1))
+    return mdp, p_transition
 
 
 def maxent_comparison(size: int, *, steps: int, repeats: int) -> tuple[list, dict]:
@@ -142,7 +159,7 @@ def maxent_comparison(size: int, *, steps: int, repeats: int) -> tuple[list, dic
     reward[S - 2] = 1.0  # next to the goal: the expert walks there and ends
     _, Q = cg.value_iteration(mdp, reward)
     demos = rollouts(mdp, cg.boltzmann_policy(Q, temperature=BETA), n=5, horizon=10, seed=1)
-    nxt = p_transition.argmax(axis=1)  # (S, A) deterministic successor
+    nxt = GridWorldEnv(size=size).next_state  # (S, A) deterministic successor
     trajectories = [
         Trajectory([(int(s), int(a), int(nxt[s, a])) for s, a in zip(st, ac, strict=True)])
         for st, ac in demos
@@ -161,12 +178,14 @@ def maxent_comparison(size: int, *, steps: int, repeats: int) -> tuple[list, dic
             self.count += 1
 
     def theirs():
-        opt = FixedSteps(lr=0.1)
-        irlm.irl(p_transition, np.eye(S), [S - 1], trajectories, opt, irlo.Constant(0.0), eps=1e-12)
+        opt = FixedSteps(lr=MAXENT_COMPARE_LR)
+        learned = irlm.irl(p_transition, np.eye(S), [S - 1], trajectories, opt, irlo.Constant(0.0), eps=1e-12)
+        if not np.all(np.isfinite(learned)):
+            raise RuntimeError("irl-maxent produced a non-finite reward (overflow in its backward pass)")
         return opt.count
 
     def ours():
-        return maxent_irl(mdp, demos, n_iter=steps, tol=1e-12).n_iter
+        return maxent_irl(mdp, demos, n_iter=steps, tol=1e-12, learning_rate=MAXENT_COMPARE_LR).n_iter
 
     t_ours, t_theirs = [], []
     with warnings.catch_warnings():
@@ -181,10 +200,10 @@ def maxent_comparison(size: int, *, steps: int, repeats: int) -> tuple[list, dic
     # irl() takes one more gradient evaluation after the last step (the one that moves nothing).
     assert n_ours == steps and n_theirs == steps + 1, (n_ours, n_theirs)
     a, b = statistics.median(t_ours), statistics.median(t_theirs)
+    grid = f"{size}x{size} + terminal goal"
     rows = [
-        [f"{size}x{size} + terminal goal", "maxent_irl (ours)", steps, f"{a * 1e3:.1f} ms", f"{a / steps * 1e3:.2f} ms"],
-        [f"{size}x{size} + terminal goal", "irl_maxent.maxent.irl", steps + 1, f"{b * 1e3:.1f} ms",
-         f"{b / (steps + 1) * 1e3:.2f} ms"],
+        [grid, "maxent_irl (ours)", steps, f"{a * 1e3:.1f} ms", f"{a / steps * 1e3:.2f} ms"],
+        [grid, "irl_maxent.maxent.irl", steps + 1, f"{b * 1e3:.1f} ms", f"{b / (steps + 1) * 1e3:.2f} ms"],
     ]
     return rows, {"ours": a, "theirs": b, "speedup": (b / (steps + 1)) / (a / steps)}
 
@@ -209,11 +228,14 @@ def main() -> None:
         for i in infos
     ]
     pw_table = format_table(
-        ["grid", "steps", "acceptance", "ESS min", "ESS median", "re-plans", "per step", "10^6 steps (extrapolated)"],
+        ["grid", "steps", "acceptance", "ESS min", "ESS median", "re-plans", "per step",
+         "10^6 steps (extrapolated)"],
         pw_rows,
     )
     me_rows, me = maxent_comparison(12, steps=MAXENT_STEPS if not args.quick else 50, repeats=3)
-    me_table = format_table(["MDP", "implementation", "gradient steps", "median wall time", "per step"], me_rows)
+    me_table = format_table(
+        ["MDP", "implementation", "gradient steps", "median wall time", "per step"], me_rows
+    )
     verdict = f"ours is {me['speedup']:.1f}x faster per gradient step (target: >= 10x)"
     print(table, "\n\n", pw_table, "\n\n", me_table, "\n", verdict, sep="")
 

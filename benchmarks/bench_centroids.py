@@ -1,7 +1,7 @@
 """Speed of the centroid estimators and of the reward wrapper.
 
     .venv/bin/python benchmarks/bench_centroids.py           # 10^7 transitions, 10^5 steps
-    .venv/bin/python benchmarks/bench_centroids.py --quick   # 10^6 transitions, 10^4 steps
+    .venv/bin/python benchmarks/bench_centroids.py --quick   # 10^6 transitions, 3x10^4 steps
 
 Writes ``benchmarks/results/centroids.md`` (or ``centroids_quick.md``) and the PNG
 beside it, and prints the tables.
@@ -129,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=7)
     args = parser.parse_args(argv)
     n_transitions = 10**6 if args.quick else 10**7
-    n_steps = 10**4 if args.quick else 10**5
+    n_steps = 3 * 10**4 if args.quick else 10**5
 
     est = estimator_rows(n_transitions, args.repeats)
     est_headers = ["counting", "transitions", "bincount ms", "estimate ms", "ratio", "target", "met"]

@@ -71,6 +71,9 @@ TOL = 1e-8
 REFERENCE_TOL = 1e-12
 SEED = 0
 MEMORY_LIMIT = 4 * 2**30
+#: The speed floors of the foundation's issue: (S, smallest end-to-end speed-up).
+TOOLBOX_TARGET = (100_000, 5.0)
+BETTERMDPTOOLS_TARGET = (10_000, 50.0)
 LP_LIMIT_SECONDS = 0.5
 BETTERMDPTOOLS_PINS = ["bettermdptools==0.9.0", "numpy<2", "gymnasium<1.4"]
 BETTERMDPTOOLS_VENV = CACHE_DIR / "bettermdptools-venv"
@@ -139,18 +142,19 @@ def solve_ours(arrays: dict[str, np.ndarray], *, repeats: int) -> dict[str, Any]
 
     build_s, mdp = median_time(lambda: build_mdp(arrays), repeats=repeats)
     vi_s, (V, Q) = median_time(lambda: cg.value_iteration(mdp, arrays["reward"], tol=TOL), repeats=repeats)
-    V_ref, _ = cg.value_iteration(mdp, arrays["reward"], tol=REFERENCE_TOL)
+    V_ref, Q_ref = cg.value_iteration(mdp, arrays["reward"], tol=REFERENCE_TOL)
     return {
         "build_s": build_s,
         "vi_s": vi_s,
         "V": V,
         "policy": cg.greedy_policy(Q).argmax(axis=1),
         "V_ref": V_ref,
+        "policy_ref": cg.greedy_policy(Q_ref).argmax(axis=1),
         "scale": max(1.0, float(np.abs(V_ref).max())),
     }
 
 
-def sweeps_of(arrays: dict[str, np.ndarray], V_ref: np.ndarray, threshold: float) -> int:
+def sweeps_of(arrays: dict[str, np.ndarray], threshold: float) -> int:
     """Sweeps plain value iteration from zero takes to change ``V`` by at most
     ``threshold`` in sup-norm (counts ours: the same rule ``value_iteration`` applies)."""
     mdp = build_mdp(arrays)
@@ -305,6 +309,15 @@ def have_toolbox() -> bool:
 
 
 # -- sections ---------------------------------------------------------------------------
+def verdict(size: int, speedup: float | None, target: tuple[int, float]) -> str:
+    """``>= 5x: met`` at the target's size (``-`` elsewhere)."""
+    if size != target[0]:
+        return "-"
+    if speedup is None:
+        return f">= {target[1]:g}x: not measured"
+    return f">= {target[1]:g}x: {'met' if speedup >= target[1] else 'NOT met'}"
+
+
 def error(V: np.ndarray, V_ref: np.ndarray) -> str:
     """``max|V - V*|``, and the error up to a constant shift when that is much smaller
     (a span stopping rule only pins ``V`` down up to a constant)."""
@@ -327,16 +340,17 @@ def vs_toolbox(sizes: list[int], formats: dict[int, list[str]], *, repeats: int,
         "solve / run",
         "total",
         "sweeps",
-        "max|V - V*|",
-        "same greedy policy",
+        "sup error vs V*",
+        "greedy policy = reference's",
         "speed-up total",
         "speed-up solve",
+        "target",
     ]
     rows, plot = [], []
     for S in sizes:
         arrays = random_sparse_mdp(S, seed=SEED)
         ours = solve_ours(arrays, repeats=repeats)
-        sweeps = sweeps_of(arrays, ours["V_ref"], TOL * (1 - GAMMA) / GAMMA)
+        sweeps = sweeps_of(arrays, TOL * (1 - GAMMA) / GAMMA)
         ours_total = ours["build_s"] + ours["vi_s"]
         rows.append(
             [
@@ -347,9 +361,10 @@ def vs_toolbox(sizes: list[int], formats: dict[int, list[str]], *, repeats: int,
                 fmt_seconds(ours_total),
                 sweeps,
                 error(ours["V"], ours["V_ref"]),
-                agree(ours["policy"], ours["policy"]),
+                agree(ours["policy"], ours["policy_ref"]),
                 "1",
                 "1",
+                "-",
             ]
         )
         plot.append((S, "centroid-gym value_iteration", ours["vi_s"]))
@@ -389,6 +404,7 @@ def vs_toolbox(sizes: list[int], formats: dict[int, list[str]], *, repeats: int,
                         "-",
                         f">= {run.seconds / ours_total:.0f}" if run.timed_out else "-",
                         "-",
+                        verdict(S, run.seconds / ours_total if run.timed_out else None, TOOLBOX_TARGET),
                     ]
                 )
                 continue
@@ -403,9 +419,10 @@ def vs_toolbox(sizes: list[int], formats: dict[int, list[str]], *, repeats: int,
                     fmt_seconds(total),
                     res["sweeps"],
                     error(got["V"], ours["V_ref"]),
-                    agree(got["policy"], ours["policy"]),
+                    agree(got["policy"], ours["policy_ref"]),
                     f"{total / ours_total:.0f}",
                     f"{res['run_s'] / ours['vi_s']:.2f}",
+                    verdict(S, total / ours_total, TOOLBOX_TARGET),
                 ]
             )
             plot.append((S, f"mdptoolbox-hiive, {fmt.upper()} (construction + run)", total))
@@ -414,10 +431,19 @@ def vs_toolbox(sizes: list[int], formats: dict[int, list[str]], *, repeats: int,
 
 
 def vs_bettermdptools(size: int, *, repeats: int, timeout: float):
-    headers = ["S", "solver", "solve", "sweeps", "max|V - V*|", "same greedy policy", "speed-up"]
+    headers = [
+        "S",
+        "solver",
+        "solve",
+        "sweeps",
+        "sup error vs V*",
+        "greedy policy = reference's",
+        "speed-up",
+        "target",
+    ]
     arrays = random_sparse_mdp(size, seed=SEED)
     ours = solve_ours(arrays, repeats=repeats)
-    sweeps = sweeps_of(arrays, ours["V_ref"], TOL * (1 - GAMMA) / GAMMA)
+    sweeps = sweeps_of(arrays, TOL * (1 - GAMMA) / GAMMA)
     rows = [
         [
             size,
@@ -425,14 +451,17 @@ def vs_bettermdptools(size: int, *, repeats: int, timeout: float):
             fmt_seconds(ours["vi_s"]),
             sweeps,
             error(ours["V"], ours["V_ref"]),
-            "yes",
+            agree(ours["policy"], ours["policy_ref"]),
             "1",
+            "-",
         ]
     ]
     plot = [(size, "centroid-gym value_iteration", ours["vi_s"])]
     python, how = bettermdptools_python()
     if python is None:
-        rows.append([size, "bettermdptools", how, "-", "-", "-", "-"])
+        rows.append(
+            [size, "bettermdptools", how, "-", "-", "-", "-", verdict(size, None, BETTERMDPTOOLS_TARGET)]
+        )
         return headers, rows, plot, how
     data, out = CACHE_DIR / f"mdp_{size}.npz", CACHE_DIR / f"bettermdptools_{size}.npz"
     np.savez(data, **arrays)
@@ -456,7 +485,18 @@ def vs_bettermdptools(size: int, *, repeats: int, timeout: float):
     )
     data.unlink()
     if res is None:
-        rows.append([size, "bettermdptools", child_failure(run), "-", "-", "-", "-"])
+        rows.append(
+            [
+                size,
+                "bettermdptools",
+                child_failure(run),
+                "-",
+                "-",
+                "-",
+                "-",
+                verdict(size, None, BETTERMDPTOOLS_TARGET),
+            ]
+        )
         return headers, rows, plot, how
     got = np.load(out)
     for name in ("value_iteration", "value_iteration_vectorized"):
@@ -468,8 +508,10 @@ def vs_bettermdptools(size: int, *, repeats: int, timeout: float):
                 fmt_seconds(t),
                 res[f"{name}_sweeps"],
                 error(got[f"{name}_V"], ours["V_ref"]),
-                agree(got[f"{name}_policy"], ours["policy"]),
+                agree(got[f"{name}_policy"], ours["policy_ref"]),
                 f"{t / ours['vi_s']:.0f}",
+                # The floor is set against its value_iteration; the vectorised one is shown beside it.
+                verdict(size, t / ours["vi_s"], BETTERMDPTOOLS_TARGET) if name == "value_iteration" else "-",
             ]
         )
         plot.append((size, f"bettermdptools Planner.{name}", t))
@@ -547,8 +589,8 @@ def lp_section(sides: list[int], *, repeats: int):
                 fmt_seconds(seconds),
                 ("yes" if seconds < LP_LIMIT_SECONDS else "no") if side == 10 else "-",
                 f"{float(d[cost[:, 0] > 0].sum()):.1e}",
-                f"{value:.4f}",
-                f"{value_free:.4f}",
+                f"{value:.4g}",
+                f"{value_free:.4g}",
             ]
         )
         plot.append((f"{side}x{side}", seconds))
@@ -578,7 +620,7 @@ def figure(vi_points: list[tuple[int, str, float]], lp_points: list[tuple[str, f
     ax.grid(True, which="major", alpha=0.3)
     ax.legend(fontsize=8)
     bx.bar([g for g, _ in lp_points], [t for _, t in lp_points], color="tab:green")
-    bx.axhline(LP_LIMIT_SECONDS, color="gray", linestyle="--", linewidth=1, label="0.5 s")
+    bx.axhline(LP_LIMIT_SECONDS, color="gray", linestyle="--", linewidth=1, label="0.5 s (10x10 target)")
     bx.set_yscale("log")
     bx.set_title("constrained occupancy LP (HiGHS)")
     bx.set_ylabel("seconds")
@@ -631,6 +673,7 @@ def main(argv: list[str] | None = None) -> int:
         toolbox_sizes, toolbox_formats = [10_000, 100_000], {10_000: ["csr", "csc"]}
         better_size, large_size, lp_sides, repeats = 10_000, 1_000_000, [10, 100], 5
 
+    load_start = os.getloadavg()[0]
     sections: list[tuple[str, str]] = []
     vi_points: list[tuple[int, str, float]] = []
 
@@ -687,7 +730,8 @@ def main(argv: list[str] | None = None) -> int:
 
     machine = (
         f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores shared with other "
-        f"jobs; Python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}"
+        f"jobs (load average {load_start:.1f} at the start, {os.getloadavg()[0]:.1f} at the end); "
+        f"Python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}"
     )
     sections.append(
         ("Method", __doc__.split("How the comparison is made fair:")[1].strip() + f"\n\nMachine: {machine}.")

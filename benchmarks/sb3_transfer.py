@@ -20,6 +20,18 @@ and scored *exactly* (``policy_evaluation`` on the tabular model of ``M'``, disc
 planned on the centroid (``plan``) and the uniform policy. Target: each agent reaches
 at least 90% of the planned policy's centroid return.
 
+The library's OPT centroid is the theorem's form shifted by -1 (0 on the expert's
+action, -1 on the others, 1/A - 1 off the support; see ``centroid_gym.centroids``), so
+its values are negative. The grid has no terminal states, so the theorem's printed form
+(1 / 0 / 1/A) gives every policy exactly ``1 / (1 - gamma)`` more: the table shows the
+ratio to the planned policy in that printed form (the issue's "90% of the planned
+return") and the shift-free normalised score ``(V - V_uniform) / (V_planned - V_uniform)``;
+the target is met when both are at least 0.9. A second scenario does the same with a
+stochastic BIRL expert (Boltzmann in ``Q*``, temperature 0.1, 200 episodes) and its
+estimated BIRL centroid; its values are negative, so only the normalised score counts.
+That expert splits between the tied shortest moves (right and down) and visits nearly
+every cell, the start of ``M'`` included.
+
 As the design notes warn, under reversed dynamics the centroid policy replays the
 expert's actions (moving along the top row into the wall) and never reaches the true
 goal: its true return is about 0, like every agent trained on the same reward. The
@@ -53,35 +65,12 @@ def value(mdp: cg.TabularMDP, policy: np.ndarray, reward: np.ndarray) -> float:
     return float(cg.policy_evaluation(mdp, policy, reward) @ mdp.initial)
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="5x5 grid, fewer steps")
-    parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args(argv)
-    torch.set_num_threads(1)
-    size, steps = (5, 15_000) if args.quick else (10, 60_000)
-    start = (size // 2 + 1, size // 5)  # below the top row, left of the last column: off-support
-
-    source = gym.make("centroid_gym/GridWorld-v0", size=size)
-    mdp, true_reward, _ = cg.TabularMDP.from_env(source, gamma=GAMMA)
-    expert = cg.expert_policy(mdp, true_reward, model="opt")
-    demos = cg.collect(source, expert, n_episodes=20, seed=args.seed)
-    centroid = cg.estimate_centroid(demos, model="opt")
-    assert np.array_equal(centroid.reward, cg.exact_centroid(mdp, expert, model="opt").reward)
-
-    def make_target() -> gym.Env:
-        return gym.make("centroid_gym/GridWorld-reversed-v0", size=size, start=start)
-
-    target, target_true, _ = cg.TabularMDP.from_env(make_target(), gamma=GAMMA)
-    assert not centroid.support[int(np.flatnonzero(target.initial)[0])]
-    planned = cg.plan(target, centroid)
-    uniform = np.full((target.n_states, target.n_actions), 1.0 / target.n_actions)
-    v_plan, v_unif = value(target, planned, centroid.reward), value(target, uniform, centroid.reward)
-
-    agents = {
+def agents(steps: int, seed: int) -> dict:
+    """Name -> ``train(env) -> (S, A) policy``."""
+    return {
         "DQN": lambda env: cg.sb3_policy_table(
             cg.train_sb3(
-                "dqn", env, total_timesteps=steps, seed=args.seed, gamma=GAMMA, learning_rate=1e-3,
+                "dqn", env, total_timesteps=steps, seed=seed, gamma=GAMMA, learning_rate=1e-3,
                 buffer_size=50_000, learning_starts=1_000, exploration_fraction=0.3,
                 exploration_final_eps=0.05, target_update_interval=500, train_freq=4,
                 policy_kwargs={"net_arch": [64, 64]},
@@ -90,55 +79,119 @@ def main(argv: list[str] | None = None) -> int:
         ),
         "PPO": lambda env: cg.sb3_policy_table(
             cg.train_sb3(
-                "ppo", env, total_timesteps=steps, seed=args.seed, gamma=GAMMA, n_steps=1_024,
+                "ppo", env, total_timesteps=steps, seed=seed, gamma=GAMMA, n_steps=1_024,
                 batch_size=64, n_epochs=10, ent_coef=0.01, learning_rate=3e-4,
                 policy_kwargs={"net_arch": [64, 64]},
             ),
             env,
         ),
-        "QLearning": lambda env: cg.QLearning(gamma=GAMMA, initial_q=1.0 / (1 - GAMMA))
-        .learn(env, steps, seed=args.seed)
+        # Every centroid reward is <= 0, so an initial value of 0 is optimistic.
+        "QLearning": lambda env: cg.QLearning(gamma=GAMMA, initial_q=0.0)
+        .learn(env, steps, seed=seed)
         .policy(),
     }
+
+
+def run_model(model: str, size: int, steps: int, seed: int) -> tuple[list[list[str]], dict, tuple]:
+    """Rows of the table and ``{agent: (ratio or None, normalised)}`` for one model."""
+    start = (size // 2 + 1, size // 5)  # off the OPT expert's path (top row, last column)
+    source = gym.make("centroid_gym/GridWorld-v0", size=size)
+    mdp, true_reward, _ = cg.TabularMDP.from_env(source, gamma=GAMMA)
+    expert = cg.expert_policy(mdp, true_reward, model=model, temperature=0.1)
+    demos = cg.collect(source, expert, n_episodes=20 if model == "opt" else 200, seed=seed)
+    centroid = cg.estimate_centroid(demos, model=model)
+    if model == "opt":  # deterministic expert: the estimate is the exact centroid
+        assert np.array_equal(centroid.reward, cg.exact_centroid(mdp, expert, model="opt").reward)
+
+    def make_target() -> gym.Env:
+        return gym.make("centroid_gym/GridWorld-reversed-v0", size=size, start=start)
+
+    target, target_true, _ = cg.TabularMDP.from_env(make_target(), gamma=GAMMA)
+    on_support = bool(centroid.support[int(np.flatnonzero(target.initial)[0])])
+    # The OPT expert's support is its path; the BIRL expert splits between the tied
+    # shortest moves (right and down) and visits nearly every cell, the start included.
+    assert model != "opt" or not on_support
+    label = f"{model.upper()} (start {'on' if on_support else 'off'} support)"
+    assert not target.terminal.any()  # so the printed form is the library's + 1 / (1 - gamma)
+    # Value of the theorem's printed form minus the library's (OPT only; BIRL is unshifted).
+    shift = 1.0 / (1.0 - GAMMA) if model == "opt" else 0.0
+    planned = cg.plan(target, centroid)
+    uniform = np.full((target.n_states, target.n_actions), 1.0 / target.n_actions)
+    v_plan, v_unif = value(target, planned, centroid.reward), value(target, uniform, centroid.reward)
+
+    def ratio_cell(v: float) -> tuple[float | None, str]:
+        if model != "opt":  # negative values: a ratio means nothing, the normalised score does
+            return None, "-"
+        r = (v + shift) / (v_plan + shift)
+        return r, f"{r:.1%}"
+
     rows = [
-        ["planned (plan on centroid)", "-", f"{v_plan:.3f}", "100.0%", "1.000",
-         f"{value(target, planned, target_true):.3f}", "-", "-"],
-        ["uniform", "-", f"{v_unif:.3f}", f"{v_unif / v_plan:.1%}", "0.000",
-         f"{value(target, uniform, target_true):.3f}", "-", "-"],
+        [label, "planned (plan on centroid)", "-", f"{v_plan:.3f}", f"{v_plan + shift:.3f}",
+         ratio_cell(v_plan)[1], "1.000", f"{value(target, planned, target_true):.3f}", "-", "-"],
+        [label, "uniform", "-", f"{v_unif:.3f}", f"{v_unif + shift:.3f}", ratio_cell(v_unif)[1],
+         "0.000", f"{value(target, uniform, target_true):.3f}", "-", "-"],
     ]
     scores = {}
-    for name, train in agents.items():
+    for name, train in agents(steps, seed).items():
         monitor = Monitor(make_target())
         env = cg.CentroidReward(monitor, centroid)
         t = time.perf_counter()
         pi = train(env)
         seconds = time.perf_counter() - t
         v = value(target, pi, centroid.reward)
-        ratio = v / v_plan
-        scores[name] = ratio
+        ratio, ratio_text = ratio_cell(v)
+        normalised = (v - v_unif) / (v_plan - v_unif)
+        scores[name] = (ratio, normalised)
         true_returns = monitor.get_episode_rewards()
         rows.append(
             [
+                label,
                 f"{name} on CentroidReward",
                 f"{steps:,}",
                 f"{v:.3f}",
-                f"{ratio:.1%}",
-                f"{(v - v_unif) / (v_plan - v_unif):.3f}",
+                f"{v + shift:.3f}",
+                ratio_text,
+                f"{normalised:.3f}",
                 f"{value(target, pi, target_true):.3f}",
                 f"{np.mean(true_returns[-20:]):.2f}" if true_returns else "-",
                 f"{seconds:.0f} s",
             ]
         )
-        print(f"{name}: {ratio:.1%} of the planned centroid return ({seconds:.0f} s)", flush=True)
+        print(f"{model} {name}: of planned {ratio_text}, normalised {normalised:.3f} ({seconds:.0f} s)",
+              flush=True)
+    return rows, scores, (v_unif, v_plan, shift)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="5x5 grid, fewer steps")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--models", nargs="+", default=["opt", "birl"], choices=["opt", "mce", "birl"])
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    size, steps = (5, 15_000) if args.quick else (10, 60_000)
+    start = (size // 2 + 1, size // 5)
+
+    rows, all_scores = [], {}
+    for model in args.models:
+        model_rows, scores, _ = run_model(model, size, steps, args.seed)
+        rows += model_rows
+        all_scores.update({(model, k): v for k, v in scores.items()})
     headers = [
-        "policy", "steps", "V centroid", "of planned", "normalised", "V true",
-        "Monitor true return (last 20)", "train time",
+        "centroid", "policy", "steps", "V centroid", "V printed form", "of planned", "normalised",
+        "V true", "Monitor true return (last 20)", "train time",
     ]
     table = format_table(headers, rows)
-    met = all(r >= 0.9 for r in scores.values())
+    met = all((r is None or r >= 0.9) and n >= 0.9 for r, n in all_scores.values())
     verdict = (
-        f"Target (every agent >= 90% of the planned policy's centroid return): "
-        f"{'met' if met else 'NOT met'} ({', '.join(f'{k} {v:.1%}' for k, v in scores.items())})."
+        "Target (every agent >= 90% of the planned policy's centroid return in the printed form "
+        "(OPT), and normalised score >= 0.9): "
+        f"{'met' if met else 'NOT met'} ("
+        + ", ".join(
+            f"{m.upper()} {k} {'' if r is None else f'{r:.1%} / '}{n:.3f}"
+            for (m, k), (r, n) in all_scores.items()
+        )
+        + ")."
     )
     print(table, "", verdict, sep="\n")
 
@@ -147,18 +200,24 @@ def main(argv: list[str] | None = None) -> int:
         RESULTS_DIR / f"{name}.md",
         [
             (
-                f"{size}x{size} grid, M' reversed, start {start} (off the expert's support), gamma {GAMMA}",
+                f"{size}x{size} grid, M' reversed, start {start}, gamma {GAMMA}",
                 table + "\n\n" + verdict,
             ),
             (
                 "How to read it",
                 "V centroid and V true are exact discounted values from the start of M' (policy "
-                "evaluation on the tabular model) of the agent's greedy policy. 'normalised' is "
-                "(V - V uniform) / (V planned - V uniform). The Monitor column is the true "
-                "undiscounted return of the last 20 training episodes, logged by SB3's Monitor "
-                "placed inside the reward wrapper (exploration included). Under reversed dynamics "
-                "the centroid replays the expert's actions and the true goal is never reached, "
-                "by any policy that optimises the centroid (a property of the method).",
+                "evaluation on the tabular model) of the agent's greedy policy; 'V printed form' is "
+                "the value under the theorem's printed form (OPT: 1 / 0 / 1/A, the library's + 1, "
+                "so V centroid + 1 / (1 - gamma) since M' has no terminal states; BIRL: unshifted); "
+                "'of planned' is its ratio to the planned policy's (OPT only: BIRL's values are "
+                "negative). 'normalised' is (V - V uniform) / (V planned - V uniform). The OPT "
+                "expert is deterministic (20 episodes); the BIRL expert is Boltzmann in Q* with "
+                "temperature 0.1 (200 episodes), and its centroid is estimated from them. The "
+                "Monitor column is the true undiscounted return of the last 20 training episodes, "
+                "logged by SB3's Monitor placed inside the reward wrapper (exploration included). "
+                "Under reversed dynamics the centroid replays the expert's actions and the true "
+                "goal is never reached, by any policy that optimises the centroid (a property of "
+                "the method).",
             ),
             (
                 "Notes",
@@ -174,12 +233,12 @@ def main(argv: list[str] | None = None) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6, 3.2))
-    names = ["uniform", *scores]
-    ax.bar(names, [v_unif / v_plan, *scores.values()], color=["tab:gray"] + ["tab:blue"] * len(scores))
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    labels = [f"{m.upper()}\n{k}" for m, k in all_scores]
+    ax.bar(labels, [n for _, n in all_scores.values()], color="tab:blue")
     ax.axhline(1.0, color="black", lw=1, label="planned on the centroid")
-    ax.axhline(0.9, color="tab:red", ls="--", lw=1, label="target 90%")
-    ax.set_ylabel("centroid return / planned")
+    ax.axhline(0.9, color="tab:red", ls="--", lw=1, label="target 0.9")
+    ax.set_ylabel("normalised centroid return\n(0 uniform, 1 planned)")
     ax.set_title(f"{size}x{size} reversed grid, {steps:,} steps per agent")
     ax.legend(loc="lower right")
     save_figure(fig, RESULTS_DIR / f"{name}.png")

@@ -14,10 +14,14 @@ closed form:
 * ``prop: same vol OPT``: under ``R^OPT_M`` every deterministic policy gets the volume
   ``2^S C1^S C2^(S(A-1))``.
 * ``thr: centroid MCE`` and ``thr: centroid BIRL``: on the S-dimensional flat of
-  Propositions B.2-B.3, sampled through an orthonormal frame of the flat.
+  Propositions B.2-B.3, sampled through an orthonormal frame of the flat; and
+  ``prop: same vol MCE`` / ``prop: same vol BIRL``: two experts, the same volume.
 * ``prop: rel hypercube``: the unit hypercube lies in every ``R^m_M``.
 * ``prop: bound diff r``: on random instances, the planned values under ``r_hat`` and
   ``r`` differ by at most ``||r_hat - r||_inf / (1 - gamma')``.
+* ``thr: sample OPT``: ``N = centroid_gym.sample_bound`` trajectories recover the exact
+  OPT centroid in at least ``1 - delta`` of independent batches (and
+  ``visit_probability`` matches the frequencies of this file's own sampler).
 
 Run ``python benchmarks/verify_theory.py`` (``--quick`` for a smaller run). It prints a
 table and writes ``benchmarks/results/verify_theory.md`` with its figures. The fast
@@ -259,6 +263,12 @@ class FlatSample:
         """Monte Carlo estimate of the S-dimensional volume of the kept set."""
         return self.box_volume * len(self.rewards) / self.n_drawn
 
+    @property
+    def volume_se(self) -> float:
+        """Standard error of :attr:`volume` (binomial)."""
+        p = len(self.rewards) / self.n_drawn
+        return self.box_volume * np.sqrt(p * (1 - p) / self.n_drawn)
+
 
 def sample_flat_set(
     P: np.ndarray,
@@ -372,6 +382,75 @@ def bound_diff_r_gaps(
     return np.array(gaps), np.array(bounds)
 
 
+# -- thr: sample OPT --------------------------------------------------------------------
+
+
+def sample_paths(
+    P: np.ndarray, policy: np.ndarray, initial: np.ndarray, *, n: int, horizon: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` trajectories of ``horizon`` steps, own sampler: states and actions ``(n, H)``."""
+    S, A, _ = P.shape
+    states = np.empty((n, horizon), dtype=np.int64)
+    actions = np.empty((n, horizon), dtype=np.int64)
+    s = rng.choice(S, size=n, p=initial)
+    cum_pi, cum_P = np.cumsum(policy, axis=1), np.cumsum(P, axis=2)
+    for t in range(horizon):
+        a = np.minimum((cum_pi[s] < rng.random(n)[:, None]).sum(axis=1), A - 1)
+        states[:, t], actions[:, t] = s, a
+        s = np.minimum((cum_P[s, a] < rng.random(n)[:, None]).sum(axis=1), S - 1)
+    return states, actions
+
+
+def visit_frequency(states: np.ndarray, n_states: int) -> np.ndarray:
+    """Fraction of trajectories ``states: (n, H)`` that visit each state: ``(S,)``."""
+    hit = np.zeros((len(states), n_states), dtype=bool)
+    hit[np.arange(len(states))[:, None], states] = True
+    return hit.mean(axis=0)
+
+
+def opt_recovery_failures(
+    P: np.ndarray,
+    gamma: float,
+    initial: np.ndarray,
+    expert: np.ndarray,
+    *,
+    horizon: int,
+    n_trajectories: int,
+    repeats: int,
+    rng: np.random.Generator,
+) -> int:
+    """How many of ``repeats`` batches of ``n_trajectories`` paths give an OPT estimate
+    (``centroid_gym.estimate_centroid``) different from the exact centroid."""
+    import centroid_gym as cg
+
+    S, A, _ = P.shape
+    pi = np.eye(A)[expert]
+    exact = cg.exact_centroid(cg.TabularMDP(P, initial, gamma), pi, model="opt").reward
+    failures = 0
+    for _ in range(repeats):
+        st, ac = sample_paths(P, pi, initial, n=n_trajectories, horizon=horizon, rng=rng)
+        demos = cg.Demonstrations(
+            states=st.ravel(),
+            actions=ac.ravel(),
+            episode_starts=np.arange(0, st.size + 1, horizon),
+            n_states=S,
+            n_actions=A,
+        )
+        failures += not np.array_equal(cg.estimate_centroid(demos, model="opt").reward, exact)
+    return failures
+
+
+def sample_opt_mdp() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Five states in a ring with a slow, noisy drift under the expert's action: some
+    states are rarely seen within a short horizon, so ``p_min^H`` is small."""
+    S = 5
+    P = np.zeros((S, 2, S))
+    for s in range(S):
+        P[s, 0, (s + 1) % S], P[s, 0, s] = 0.3, 0.7  # the expert's action: creep forward
+        P[s, 1, (s - 1) % S], P[s, 1, s] = 0.5, 0.5
+    return P, np.eye(S)[0], np.zeros(S, dtype=np.int64)
+
+
 # -- the MDPs of the checks --------------------------------------------------------------
 
 
@@ -458,6 +537,16 @@ def _library_centroid(P: np.ndarray, gamma: float, initial: np.ndarray, policy: 
 
     mdp = cg.TabularMDP(P, initial, gamma)
     return np.asarray(cg.exact_centroid(mdp, policy, model=model).reward)
+
+
+def _rescaling(lib: np.ndarray, closed: np.ndarray) -> tuple[float, float, float]:
+    """``(a, b, residual)`` of the exact fit ``lib ~ a closed + b``: the library's form is a
+    rescaling of the theorem's when ``a > 0`` and the residual is at round-off level."""
+    (a, b), *_ = np.linalg.lstsq(
+        np.stack([closed.ravel(), np.ones(closed.size)], axis=1), lib.ravel(), rcond=None
+    )
+    off = float(np.abs(lib - (a * closed + b)).max())
+    return float(a), float(b) if abs(b) > 1e-12 else 0.0, off
 
 
 def _z(mean: np.ndarray, expected: np.ndarray, se: np.ndarray) -> float:
@@ -578,11 +667,13 @@ def check_opt(n: int, rng: np.random.Generator, lines: list[str], rows: list[lis
         "optimal one on its support S_E. The theorem's centroid, before rescaling, is exactly",
         "(C2 / 2) (c - 1) for the closed form c (1 / 0 on S_E, 1/A off it): 0 on the expert's",
         "action, the mean -C2/2 of the uniform advantage elsewhere, averaged over the A^(S - |S_E|)",
-        "extensions off S_E, which all get the same volume. `library` is `centroid_gym.exact_centroid`;",
-        "alpha, beta: the weighted least-squares rescaling mean ~ alpha c + beta (theory: C2/2, -C2/2).",
+        "extensions off S_E, which all get the same volume. `library` is `centroid_gym.exact_centroid`",
+        "written as a c + b in the closed form c (a rescaling of the theorem when a > 0); alpha,",
+        "beta: the weighted least-squares fit mean ~ alpha c + beta (theory: C2/2, -C2/2).",
         "",
-        "| MDP | kept | max z vs (C2/2)(c - 1) | alpha (C2/2) | beta (-C2/2) | max z vs library, rescaled |",
-        "|---|---|---|---|---|---|",
+        "| MDP | kept | max z vs (C2/2)(c - 1) | alpha (C2/2) | beta (-C2/2) | library |"
+        " max z vs library, rescaled |",
+        "|---|---|---|---|---|---|---|",
     ]
     errors = []
     for name, (make, initial, expert) in OPT_MDPS.items():
@@ -593,12 +684,14 @@ def check_opt(n: int, rng: np.random.Generator, lines: list[str], rows: list[lis
         on_support = reachable_states(P, np.eye(A)[expert], initial)
         closed = opt_centroid_closed_form(on_support, expert, A)
         z = _z(mean, c2 / 2 * (closed - 1), se)
+        alpha, beta = affine_fit(mean, closed, se)
         lib = _library_centroid(P, gamma, initial, np.eye(A)[expert], "opt")
-        alpha, beta = affine_fit(mean, lib, se)
-        z_lib = _z(mean, alpha * lib + beta, se)
+        a, b, off = _rescaling(lib, closed)
+        la, lb = affine_fit(mean, lib, se)
+        z_lib = _z(mean, la * lib + lb, se)
         lines.append(
             f"| {name} | {len(s.rewards):,} | {z:.2f} | {alpha:.4f} ({c2 / 2:g}) | "
-            f"{beta:.4f} ({-c2 / 2:g}) | {z_lib:.2f} |"
+            f"{beta:.4f} ({-c2 / 2:g}) | {a:.4g} c {b:+.4g} (residual {off:.0e}) | {z_lib:.2f} |"
         )
         rows.append(
             [f"centroid OPT: {name}", f"alpha {alpha:.3f} (C2/2 = {c2 / 2:g}), beta {beta:.3f}", f"{z:.2f}"]
@@ -646,9 +739,12 @@ def check_flats(
         f"hypercube, C2 = max(C1, temperature log(1/pi_min)); {n:,} draws per row. The centroid",
         "is exactly temperature x (log pi_E for MCE, log(pi_E / max pi_E) for BIRL).",
         "",
+        "`library` is `centroid_gym.exact_centroid` written as a c + b in the closed form c (a",
+        "rescaling when a > 0); alpha, beta: the weighted fit mean ~ alpha c + beta.",
+        "",
         "| model | MDP | kept | max policy error | max z vs theory | alpha (temperature) | beta (0) |"
-        " max z vs library, rescaled |",
-        "|---|---|---|---|---|---|---|---|",
+        " library | max z vs library, rescaled |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for model in ("mce", "birl"):
         for name, (make, pi) in FLAT_EXPERTS.items():
@@ -662,16 +758,52 @@ def check_flats(
             mean, se = mean_and_se(s.rewards)
             closed = np.log(pi) if model == "mce" else np.log(pi / pi.max(axis=1, keepdims=True))
             z = _z(mean, temperature * closed, se)
+            alpha, beta = affine_fit(mean, closed, se)
             lib = _library_centroid(P, gamma, np.eye(len(P))[0], pi, model)
-            alpha, beta = affine_fit(mean, lib, se)
-            z_lib = _z(mean, alpha * lib + beta, se)
+            a, b, off = _rescaling(lib, closed)
+            la, lb = affine_fit(mean, lib, se)
+            z_lib = _z(mean, la * lib + lb, se)
             lines.append(
                 f"| {model.upper()} | {name} | {len(s.rewards):,} | {s.policy_error:.1e} | {z:.2f} | "
-                f"{alpha:.4f} | {beta:.4f} | {z_lib:.2f} |"
+                f"{alpha:.4f} | {beta:.4f} | {a:.4g} c {b:+.4g} (residual {off:.0e}) | {z_lib:.2f} |"
             )
             rows.append(
                 [f"centroid {model.upper()}: {name}", f"alpha {alpha:.3f}, beta {beta:.3f}", f"{z:.2f}"]
             )
+    # prop: same vol MCE / BIRL: two experts, one MDP, the same volume.
+    P = two_state_mdp()
+    S, A, _ = P.shape
+    experts = {
+        "(0.3, 0.7), (0.6, 0.4)": np.array([[0.3, 0.7], [0.6, 0.4]]),
+        "(0.5, 0.5), (0.1, 0.9)": np.array([[0.5, 0.5], [0.1, 0.9]]),
+    }
+    J = (np.eye(S)[:, None, :] - gamma * P).reshape(S * A, S)
+    lines += [
+        "",
+        "**prop: same vol MCE / prop: same vol BIRL.** Two experts on the 2-state MDP, C2 =",
+        "max(C1, temperature log(1/pi_min)) over both; S-dimensional volume of each feasible set",
+        "in R^m_M against the proof's sqrt(det(J^T J)) (2 C1)^S, the same for every expert:",
+        "",
+        "| model | expert pi(.\\|s0), pi(.\\|s1) | volume | sqrt(det J^T J) (2 C1)^S | z |",
+        "|---|---|---|---|---|",
+    ]
+    for model in ("mce", "birl"):
+        c1 = (2 + temperature * np.log(A)) / (1 - gamma) if model == "mce" else 1 / (1 - gamma)
+        c2 = max(c1, temperature * np.log(1 / min(pi.min() for pi in experts.values())))
+        expected = float(np.sqrt(np.linalg.det(J.T @ J)) * (2 * c1) ** S)
+        zs = []
+        for label, pi in experts.items():
+            s = sample_flat_set(
+                P, gamma, pi, model=model, temperature=temperature, c1=c1, c2=c2, n=n, rng=rng
+            )
+            zs.append(abs(s.volume - expected) / s.volume_se)
+            lines.append(
+                f"| {model.upper()} | {label} | {s.volume:.4g} +- {s.volume_se:.2g} | "
+                f"{expected:.4g} | {zs[-1]:.2f} |"
+            )
+        rows.append(
+            [f"same vol {model.upper()}: two experts", f"volume {expected:.4g} each", f"{max(zs):.2f}"]
+        )
     # The BIRL condition on C2.
     P, pi, beta = two_state_mdp(), np.array([[0.1, 0.9], [0.5, 0.5]]), 1.0
     c1 = 1 / (1 - gamma)
@@ -778,6 +910,54 @@ def check_bound_diff_r(n_instances: int, rng: np.random.Generator, lines: list[s
     lines += ["", "![gap vs bound](verify_theory_bound_diff_r.png)", ""]
 
 
+def check_sample_opt(repeats: int, rng: np.random.Generator, lines: list[str], rows: list[list[str]]):
+    """thr: sample OPT, and the visit probabilities ``p_min^H`` it rests on."""
+    import centroid_gym as cg
+
+    P, initial, expert = sample_opt_mdp()
+    S, A, _ = P.shape
+    gamma, horizon = 0.9, 12
+    mdp, pi = cg.TabularMDP(P, initial, gamma), np.eye(A)[expert]
+    p = cg.visit_probability(mdp, pi, horizon=horizon)
+    n_paths = 100 * repeats
+    freq = visit_frequency(sample_paths(P, pi, initial, n=n_paths, horizon=horizon, rng=rng)[0], S)
+    se = np.sqrt(np.maximum(p * (1 - p), 1e-300) / n_paths)
+    z = float((np.abs(freq - p) / se)[p < 1].max())
+    lines += [
+        "## thr: sample OPT (exact recovery from N = sample_bound trajectories)",
+        "",
+        f"A 5-state ring where the expert creeps forward (p = 0.3 per step), H = {horizon} steps.",
+        "`centroid_gym.visit_probability` against the frequency in "
+        f"{n_paths:,} trajectories of this script's own sampler:",
+        "",
+        "| state | " + " | ".join(str(i) for i in range(S)) + " |",
+        "|---|" + "---|" * S,
+        "| visit_probability | " + " | ".join(f"{x:.4f}" for x in p) + " |",
+        "| MC frequency | " + " | ".join(f"{x:.4f}" for x in freq) + " |",
+        "",
+        f'Largest z {z:.2f}. Then, for N from `centroid_gym.sample_bound(model="opt")`, the',
+        f"fraction of {repeats:,} independent batches whose OPT estimate differs from the exact",
+        "centroid (the theorem promises at most delta at N):",
+        "",
+        "| delta | N | failures at N | at N/2 | at N/4 | at 1 |",
+        "|---|---|---|---|---|---|",
+    ]
+    rows.append(["sample OPT: visit_probability vs MC", f"largest z over states {z:.2f}", f"{z:.2f}"])
+    for delta in (0.05, 0.1, 0.3):
+        N = cg.sample_bound(mdp, pi, model="opt", horizon=horizon, delta=delta)
+        rates = []
+        for n in (N, max(1, N // 2), max(1, N // 4), 1):
+            fails = opt_recovery_failures(
+                P, gamma, initial, expert, horizon=horizon, n_trajectories=n, repeats=repeats, rng=rng
+            )
+            rates.append(fails / repeats)
+        lines.append(f"| {delta} | {N} | " + " | ".join(f"{x:.3f}" for x in rates) + " |")
+        rows.append(
+            [f"sample OPT: delta = {delta}, N = {N}", f"failure rate {rates[0]:.3f} (<= {delta})", "-"]
+        )
+    lines.append("")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run every check at full size (or ``--quick``), print a table, write the report."""
     import matplotlib
@@ -808,6 +988,7 @@ def main(argv: list[str] | None = None) -> int:
     check_flats(600_000 // scale, rng, lines, rows)
     check_rel_hypercube(200_000 // scale, rng, lines, rows)
     check_bound_diff_r(200 // scale, rng, lines, rows)
+    check_sample_opt(2_000 // scale, rng, lines, rows)
     seconds = time.perf_counter() - start
     lines += [f"Total time {seconds:.0f} s on a shared 2-core machine.", ""]
     summary = ["## Summary", "", "| check | figure | max z |", "|---|---|---|"]

@@ -22,6 +22,20 @@ from centroid_gym.centroids import (
 )
 from centroid_gym.data import DatasetError, Demonstrations
 
+# Transfer metrics (evaluation): suboptimality, expected suboptimality, L1, violation.
+from centroid_gym.evaluation import (
+    Estimate,
+    constraint_violation,
+    expected_cost,
+    expected_suboptimality,
+    normalized_suboptimality,
+    occupancy_l1,
+    policy_value,
+)
+
+# Feasible-set sampling (feasible): random rewards of the expert's feasible set.
+from centroid_gym.feasible import sample_feasible_rewards, sample_hypercube_rewards
+
 # Foundation: the model and the planners.
 from centroid_gym.lp import constrained_plan, flow_constraints, policy_from_occupancy
 from centroid_gym.mdp import TabularMDP, TabularModel
@@ -52,6 +66,7 @@ __all__ = [
     "ConvergenceWarning",
     "DatasetError",
     "Demonstrations",
+    "Estimate",
     "ExpertRecorder",
     "QLearning",
     "TabularMDP",
@@ -60,17 +75,25 @@ __all__ = [
     "boltzmann_policy",
     "collect",
     "constrained_plan",
+    "constraint_violation",
     "estimate_centroid",
     "exact_centroid",
+    "expected_cost",
+    "expected_suboptimality",
     "expert_policy",
     "flow_constraints",
     "greedy_policy",
+    "normalized_suboptimality",
     "occupancy",
+    "occupancy_l1",
     "plan",
     "policy_evaluation",
     "policy_from_occupancy",
     "policy_transitions",
+    "policy_value",
     "sample_bound",
+    "sample_feasible_rewards",
+    "sample_hypercube_rewards",
     "sb3_policy_table",
     "soft_value_iteration",
     "state_mapper",

@@ -6,9 +6,28 @@ The centroid of the feasible reward set (theorems ``thr: centroid OPT``,
 expert policy ``pi_E`` and its support ``S_E``:
 
 * OPT: ``1`` on ``(s, pi_E(s))`` and ``0`` on the other actions for ``s in S_E``;
-  ``1/A`` on every action of ``s not in S_E``.
+  ``1/A`` on every action of ``s not in S_E``, as printed in the theorem. This library
+  returns that form **minus 1**: ``0``, ``-1`` and ``1/A - 1`` (see below).
 * MCE: ``log pi_E(a|s)``.
 * BIRL: ``log(pi_E(a|s) / max_a' pi_E(a'|s))``.
+
+Why OPT is shifted. A centroid is defined up to a rescaling ``alpha r + beta`` (the
+theorems' footnote): in the paper's infinite-horizon MDPs a constant shift adds the same
+``beta / (1 - gamma)`` to every policy's value. Under the termination convention a
+terminal state earns 0 whatever the reward, so a shift is no longer neutral: with the
+printed form (every reward ``>= 0``) ending an episode forfeits a positive stream, and
+planning in ``M`` would *avoid* the goal of any environment that terminates (breaking
+proposition ``prop: int IL``). The paper's own model of a terminating episode is an
+absorbing state in ``S_E`` where the expert's action earns 1 forever; shifting by ``-1``
+makes that state worth exactly 0, the convention's value, so ``0 / -1 / (1/A - 1)`` is
+the rescaling of the theorem that the convention reproduces faithfully. It is also the
+centroid itself without any shift, up to the positive factor ``C2 / 2`` of the prior's
+advantage bound (the mean advantage is 0 on the expert's action, ``C2 / 2`` on the
+others, ``(A - 1)/A * C2 / 2`` off the support, with the mean of the potential ``V``
+zero; ``benchmarks/verify_theory.py`` checks this by brute force). Without terminal
+states the two forms give the same policies (and values differing by ``1 / (1 - gamma)``).
+The MCE and BIRL forms need no shift: they are the (soft) advantage of the true reward,
+a potential-based shaping whose potential is 0 on terminal states.
 
 For MCE and BIRL the probabilities are clipped from below at ``pi_min`` (the
 algorithms' ``pi_min'``), so no reward is ever infinite, and every state outside the
@@ -80,7 +99,8 @@ class Centroid:
     """
 
     reward: np.ndarray
-    """``(S, A)`` float64, the centroid reward (finite everywhere)."""
+    """``(S, A)`` float64, the centroid reward: finite, every entry ``<= 0`` (for OPT and
+    BIRL the most likely action of a visited state scores exactly 0)."""
     model: str
     """The model of behaviour: ``"opt"``, ``"mce"`` or ``"birl"``."""
     support: np.ndarray
@@ -145,8 +165,8 @@ class Centroid:
 
     @property
     def partial_support(self) -> bool:
-        """Whether some state lies outside the support. There the reward is ``1/A``
-        (OPT, as in ``thr: centroid OPT``) or ``log pi_min`` (MCE, BIRL: beyond the
+        """Whether some state lies outside the support. There the reward is ``1/A - 1``
+        (OPT: ``thr: centroid OPT``'s ``1/A``, shifted) or ``log pi_min`` (MCE, BIRL: beyond the
         theorems' assumption ``S_E = S``, the limit of the estimators)."""
         return not bool(self.support.all())
 
@@ -176,7 +196,7 @@ def _rewards_from_policy(model: str, policy: np.ndarray, sup: np.ndarray, pi_min
     """The centroid of ``model`` for a policy already clipped (MCE, BIRL) or one-hot
     (OPT) on ``sup`` and set to its outside value elsewhere."""
     if model == "opt":
-        return policy.copy()  # 1 / 0 on the support, 1/A outside: the policy table itself
+        return policy - 1.0  # 0 / -1 on the support, 1/A - 1 outside (see the module docstring)
     log_pi = np.log(policy)  # policy >= pi_min > 0: finite
     if model == "mce":
         return log_pi
@@ -191,7 +211,10 @@ def exact_centroid(mdp: TabularMDP, expert_policy: Any, *, model: str, pi_min: f
     ``thr: centroid MCE``, ``thr: centroid BIRL``, rescaled).
 
     The support ``S_E`` is computed by reachability from ``mdp.initial`` under
-    ``expert_policy`` (terminal states excluded: no action is taken there).
+    ``expert_policy`` (terminal states excluded: no action is taken there). The OPT
+    form is the theorem's shifted by ``-1`` (``0`` on the expert's action, ``-1`` on the
+    others, ``1/A - 1`` outside the support), the rescaling that is faithful under the
+    termination convention (module docstring).
 
     Args:
         mdp: the MDP ``M`` the expert acts in.
@@ -344,7 +367,8 @@ def estimate_centroid(
     With counts ``N(s, a)`` and ``N(s) = sum_a N(s, a)``:
 
     * OPT: reward 1 on the visited pairs ``Z_hat``, 0 on the other actions of the
-      visited states ``S_hat``, ``1/A`` on the states never visited.
+      visited states ``S_hat``, ``1/A`` on the states never visited, all shifted by
+      ``-1`` as in :func:`exact_centroid` (``0``, ``-1``, ``1/A - 1``).
     * MCE: ``log pi_hat(a|s)`` with ``pi_hat = max(pi_min, N(s, a) / max(1, N(s)))``
       (so ``log pi_min`` on unvisited states).
     * BIRL: ``log(pi_hat(a|s) / max_a' pi_hat(a'|s))`` where ``N(s) > 0`` (the largest
@@ -377,7 +401,7 @@ def estimate_centroid(
     freq = counts / np.maximum(1, n_s)[:, None]
     if model == "opt":
         policy = np.where(sup[:, None], freq, 1.0 / demos.n_actions)
-        reward = np.where(sup[:, None], (counts > 0).astype(np.float64), 1.0 / demos.n_actions)
+        reward = np.where(sup[:, None], (counts > 0).astype(np.float64), 1.0 / demos.n_actions) - 1.0
     else:
         policy = np.maximum(pi_min, freq)
         reward = _rewards_from_policy(model, policy, sup, pi_min)

@@ -163,6 +163,12 @@ def greedy_policy(Q: Any, *, atol: float = 1e-9) -> np.ndarray:
     Q = np.asarray(Q, dtype=np.float64)
     if Q.ndim != 2 or Q.shape[1] < 1:
         raise ValueError(f"Q must have shape (S, A), got shape {Q.shape}")
+    if np.isnan(Q).any():
+        s, a = np.argwhere(np.isnan(Q))[0]
+        raise ValueError(f"Q must not hold NaN, got NaN at (s, a) = ({s}, {a})")
+    number = isinstance(atol, int | float | np.integer | np.floating) and not isinstance(atol, bool)
+    if not number or not atol >= 0:
+        raise ValueError(f"atol must be a number >= 0, got {atol!r}")
     best = np.argmax(Q >= Q.max(axis=1, keepdims=True) - atol, axis=1)
     pi = np.zeros_like(Q)
     pi[np.arange(Q.shape[0]), best] = 1.0
@@ -182,6 +188,9 @@ def boltzmann_policy(Q: Any, *, temperature: float) -> np.ndarray:
     Q = np.asarray(Q, dtype=np.float64)
     if Q.ndim != 2:
         raise ValueError(f"Q must have shape (S, A), got shape {Q.shape}")
+    if np.isnan(Q).any():
+        s, a = np.argwhere(np.isnan(Q))[0]
+        raise ValueError(f"Q must not hold NaN, got NaN at (s, a) = ({s}, {a})")
     beta = check_positive(temperature, name="temperature")
     z = np.exp((Q - Q.max(axis=1, keepdims=True)) / beta)
     return z / z.sum(axis=1, keepdims=True)

@@ -6,7 +6,9 @@ A grid panel draws a policy on a ``rows x cols`` grid whose state index is
 probability, the "stay" action a dot whose area is, cells are shaded by the state
 occupancy (darker blue = more), the start cell is red, forbidden cells brown, and cells
 outside a partial policy's domain are left blank. Everything renders with the Agg
-backend into PNG files written whole (a temporary file, then ``os.replace``).
+backend into PNG files written whole (a temporary file, then ``os.replace``). Figures
+are made with :class:`matplotlib.figure.Figure` and an Agg canvas, not through
+``pyplot``, so importing this module never changes the user's matplotlib backend.
 """
 
 from __future__ import annotations
@@ -17,13 +19,9 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 
@@ -181,9 +179,15 @@ def draw_policy(
     return ax
 
 
+def _figure(figsize: tuple[float, float]) -> Figure:
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)  # render with Agg whatever pyplot's backend is
+    return fig
+
+
 def save_figure(fig: Figure, path: str | os.PathLike[str], *, dpi: int = 110) -> str:
-    """Write ``fig`` as a PNG to ``path`` whole (temporary file, then ``os.replace``)
-    and close it. Returns the path."""
+    """Write ``fig`` as a PNG to ``path`` whole (temporary file, then ``os.replace``);
+    a pyplot figure is closed afterwards. Returns the path."""
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
@@ -198,7 +202,10 @@ def save_figure(fig: Figure, path: str | os.PathLike[str], *, dpi: int = 110) ->
             os.unlink(tmp)
         raise
     finally:
-        plt.close(fig)
+        if fig.canvas.manager is not None:  # made by pyplot: release it
+            import matplotlib.pyplot as plt
+
+            plt.close(fig)
     return path
 
 
@@ -231,7 +238,8 @@ def plot_policy_panels(
             raise TypeError(f"panels[{i}] must be a PolicyPanel, got {describe(p)}")
     rows, cols = shape
     height = panel_size * rows / max(rows, cols) + 0.4
-    fig, axes = plt.subplots(1, len(panels), figsize=(panel_size * len(panels), height), squeeze=False)
+    fig = _figure((panel_size * len(panels), height))
+    axes = fig.subplots(1, len(panels), squeeze=False)
     for ax, p in zip(axes[0], panels, strict=True):
         draw_policy(
             ax,
@@ -278,7 +286,8 @@ def plot_curves(
     """
     if not curves:
         raise ValueError("curves must hold at least one curve, got none")
-    fig, ax = plt.subplots(figsize=(5.2, 3.6))
+    fig = _figure((5.2, 3.6))
+    ax = fig.subplots()
     for name, curve in curves.items():
         if len(curve) not in (2, 3):
             raise ValueError(f"curves[{name!r}] must be (x, y) or (x, y, err), got {len(curve)} items")
@@ -326,7 +335,8 @@ def plot_bars(
     for g in groups:
         bars.extend(b for b in values[g] if b not in bars)
     width = 0.8 / max(1, len(bars))
-    fig, ax = plt.subplots(figsize=(max(5.0, 1.1 * len(groups) + 2.0), 3.8))
+    fig = _figure((max(5.0, 1.1 * len(groups) + 2.0), 3.8))
+    ax = fig.subplots()
     x = np.arange(len(groups), dtype=np.float64)
     for j, b in enumerate(bars):
         h = np.array([float(values[g].get(b, np.nan)) for g in groups])
@@ -341,7 +351,7 @@ def plot_bars(
     if title:
         ax.set_title(title, fontsize=10)
     ax.grid(axis="y", alpha=0.3)
-    ax.legend(fontsize=7, ncol=min(5, len(bars)))
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     fig.tight_layout()
     if path is not None:
         save_figure(fig, path)

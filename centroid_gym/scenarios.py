@@ -143,8 +143,8 @@ def _grid(**kwargs: Any) -> EnvConfig:
 
 
 _REVERSED_NOTE = (
-    "The centroid replays the expert's actions; under reversed arrows that leads away from "
-    "the true goal, so a large suboptimality under the true reward is expected."
+    "The centroid replays the expert's actions (their labels); under reversed arrows they move "
+    "the other way, so whether it reaches the true goal depends on gamma' and is not promised."
 )
 
 _BUILTIN = (
@@ -241,10 +241,7 @@ _BUILTIN = (
         target_gammas=(0.95,),
         n_episodes=300,
         horizon=50,
-        note=(
-            "Episodes terminate at the drop-off; a non-negative centroid makes ending the "
-            "episode cost future reward, so termination is where the closed form is weakest."
-        ),
+        note="Episodes terminate at the drop-off (a terminal state of the model).",
     ),
     Scenario(
         name="minigrid-distshift",
@@ -611,7 +608,8 @@ def summarize(runs: Sequence[ScenarioRun]) -> list[dict[str, Any]]:
 def _fmt(mean: float, std: float, digits: int) -> str:
     if not np.isfinite(mean):
         return "n/a"
-    return f"{mean:.{digits}f}" + (f" ± {std:.{digits}f}" if std > 0 else "")
+    shown = f"{std:.{digits}f}"
+    return f"{mean:.{digits}f}" + (f" ± {shown}" if float(shown) > 0 else "")
 
 
 def markdown_table(rows: Sequence[Mapping[str, Any]]) -> str:

@@ -73,7 +73,14 @@ class CentroidReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._rows: list[list[float]] = table.tolist()
         self._to_state = to_state
         self._action_start = int(env.action_space.start)
+        # Discrete observations without a state_fn: the state is computed inline in step()
+        # (the same rule as state_mapper's), saving a function call on every step.
+        space = env.observation_space
+        self._obs_start = int(space.start) if state_fn is None else None
         self._state: int | None = None
+        # Everything step() reads, unpacked there in one go: attribute lookups are most of
+        # the wrapper's cost per step.
+        self._consts = (self._rows, self._action_start, n_actions, self._obs_start, n_states)
 
     @property
     def reward_table(self) -> np.ndarray:
@@ -96,11 +103,22 @@ class CentroidReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
         s = self._state
         if s is None:
             raise RuntimeError("CentroidReward.step() called before reset()")
+        rows, a0, n_actions, o0, n_states = self._consts
+        a = (action if type(action) is int else int(action)) - a0
+        if not 0 <= a < n_actions:  # a negative index would silently wrap
+            raise ValueError(
+                f"action must lie in the Discrete action space [{a0}, {a0 + n_actions}), got {action!r}"
+            )
         obs, original, terminated, truncated, info = self.env.step(action)
-        a = int(action) - self._action_start
         info["original_reward"] = original
-        self._state = self._to_state(obs)
-        return obs, self._rows[s][a], terminated, truncated, info
+        if o0 is None:
+            self._state = self._to_state(obs)
+        else:
+            nxt = (obs if type(obs) is int else int(obs)) - o0
+            if not 0 <= nxt < n_states:
+                self._to_state(obs)  # raises the mapper's error naming the observation
+            self._state = nxt
+        return obs, rows[s][a], terminated, truncated, info
 
     def __repr__(self) -> str:
         S, A = self._table.shape

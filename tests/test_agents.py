@@ -34,7 +34,7 @@ def test_qlearning_on_centroid_reward_in_the_reversed_grid():
     target_env = TimeLimit(GridWorldEnv(size=3, reversed=True), max_episode_steps=30)
     target = cg.TabularMDP.from_env(target_env, gamma=0.9).mdp
     env = cg.CentroidReward(target_env, centroid)
-    agent = cg.QLearning(gamma=0.9, initial_q=10.0).learn(env, 20_000, seed=1)
+    agent = cg.QLearning(gamma=0.9).learn(env, 20_000, seed=1)  # 0 is optimistic: rewards <= 0
     planned = _value(target, cg.plan(target, centroid), centroid.reward)
     assert _value(target, agent.policy(), centroid.reward) == pytest.approx(planned, abs=1e-9)
 
@@ -136,8 +136,10 @@ def test_sb3_recipe_monitor_inside_logs_the_true_return(one_torch_thread):
     probs = cg.sb3_policy_table(model, env, deterministic=False)
     np.testing.assert_allclose(probs.sum(axis=1), 1.0)
     np.testing.assert_array_equal(np.argmax(probs, axis=1), np.argmax(pi, axis=1))
+    # The centroid's values are <= 0: score on the scale uniform (0) .. planned (1).
     planned = _value(target, cg.plan(target, centroid), centroid.reward)
-    assert _value(target, pi, centroid.reward) >= 0.9 * planned
+    uniform = _value(target, np.full((4, 5), 0.2), centroid.reward)
+    assert (_value(target, pi, centroid.reward) - uniform) / (planned - uniform) >= 0.9
     # Monitor (inside) saw the true reward: its returns are sums of the env's 0/1 rewards.
     returns = np.array(monitor.get_episode_rewards())
     assert returns.size > 100 and np.all(returns == np.round(returns))

@@ -172,6 +172,24 @@ CASES: list[tuple[str, Callable[[Path], object], type[BaseException], str]] = [
     ),
     ("greedy of a 1-D Q", lambda t: cg.greedy_policy(np.zeros(3)), ValueError, "Q must have shape (S, A)"),
     (
+        "greedy with a negative atol (would pick action 0 whatever Q)",
+        lambda t: cg.greedy_policy(np.array([[0.0, 5.0]]), atol=-1),
+        ValueError,
+        "atol must be a number >= 0, got -1",
+    ),
+    (
+        "greedy of a Q with NaN (would pick action 0)",
+        lambda t: cg.greedy_policy(np.array([[np.nan, 1.0]])),
+        ValueError,
+        "Q must not hold NaN, got NaN at (s, a) = (0, 0)",
+    ),
+    (
+        "boltzmann of a Q with NaN (would return NaN)",
+        lambda t: cg.boltzmann_policy(np.array([[1.0, np.nan]]), temperature=1.0),
+        ValueError,
+        "Q must not hold NaN, got NaN at (s, a) = (0, 1)",
+    ),
+    (
         "policy rows not summing to 1",
         lambda t: cg.policy_evaluation(MDP, np.full((2, 2), 0.4), ZERO),
         ValueError,

@@ -59,7 +59,7 @@ def test_terminal_states_and_demonstrations():
     # The terminal state absorbs occupancy the demonstrations never record: no exact match.
     with pytest.warns(cg.ConvergenceWarning):
         res = maxent_irl(mdp, demos, n_iter=50, tol=1e-12)
-    assert res.reward[2].tolist() == [0.0, 0.0] or np.all(res.soft_policy[2] == 0.5)
+    assert res.reward[2].tolist() == [0.0, 0.0] and np.all(res.soft_policy[2] == 0.5)
     # The expert mostly loops 0 -> 1 -> 0: the learned reward prefers that.
     assert res.reward[0, 0] > res.reward[0, 1] and res.soft_policy[0, 0] > 0.5
 

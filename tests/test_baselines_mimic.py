@@ -124,7 +124,7 @@ def test_bad_inputs():
     pi = np.full((4, 5), 0.2)
     d_E = cg.occupancy(mdp, pi)
     other = cg.Demonstrations([0, 1], [0, 0], [0, 2], 9, 5)
-    with pytest.raises(ValueError, match=r"disagree: the demonstrations have \(n_states, n_actions\) = \(9, 5\)"):
+    with pytest.raises(ValueError, match=r"disagree: .* \(n_states, n_actions\) = \(9, 5\)"):
         mimic(mdp, other, gamma=0.9)
     demos = cg.Demonstrations([0, 1], [0, 0], [0, 2], 4, 5)
     with pytest.raises(ValueError, match="gamma is required"):

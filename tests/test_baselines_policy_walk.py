@@ -10,7 +10,7 @@ import pytest
 
 import centroid_gym as cg
 from centroid_gym.baselines import policy_walk
-from centroid_gym.baselines.policy_walk import _Chain
+from centroid_gym.baselines.policy_walk import _Chain, geyer_ess
 
 
 def grid(rows: int, cols: int, *, gamma: float = 0.9, slip: float = 0.0) -> cg.TabularMDP:
@@ -105,5 +105,18 @@ def test_bad_inputs():
         policy_walk(mdp, cg.Demonstrations([0], [0], [0, 1], 4, 2), n_samples=10, rng=rng)
     with pytest.raises(ValueError, match="non-negative with a positive total"):
         policy_walk(mdp, -N, n_samples=10, rng=rng)
-    with pytest.raises(TypeError, match="rng must be a numpy.random.Generator"):
+    with pytest.raises(TypeError, match=r"rng must be a numpy\.random\.Generator"):
         policy_walk(mdp, N, n_samples=10, rng=42)
+
+
+def test_effective_sample_size_of_ar1_chains():
+    """ESS of an AR(1) chain with coefficient phi is m (1 - phi) / (1 + phi)."""
+    rng = np.random.default_rng(4)
+    m, phi = 4000, 0.8
+    x = np.zeros((m, 40))
+    noise = rng.normal(size=(m, 40))
+    for t in range(1, m):
+        x[t] = phi * x[t - 1] + noise[t]
+    ess = geyer_ess(x)
+    assert abs(np.median(ess) / (m * (1 - phi) / (1 + phi)) - 1) < 0.15
+    np.testing.assert_array_equal(geyer_ess(np.ones((100, 3))), 1.0)

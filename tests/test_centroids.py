@@ -91,8 +91,8 @@ def test_exact_opt_matches_theorem_on_chain():
     # Expert: move right in 0 and 1, stay in 2; state 3 is never reached.
     pi = np.array([[0, 1], [0, 1], [1, 0], [0, 1]], dtype=float)
     c = cg.exact_centroid(mdp, pi, model="opt")
-    expected = np.array([[0, 1], [0, 1], [1, 0], [0.5, 0.5]])
-    np.testing.assert_array_equal(c.reward, expected)
+    theorem = np.array([[0, 1], [0, 1], [1, 0], [0.5, 0.5]])  # as printed: 1 / 0 / 1/A
+    np.testing.assert_array_equal(c.reward, theorem - 1.0)  # the shift of the termination convention
     np.testing.assert_array_equal(c.support, [True, True, True, False])
     assert c.exact and c.partial_support and c.n_episodes == 0
     assert c.counts.dtype == np.int64 and not c.counts.any()
@@ -139,7 +139,7 @@ def test_terminal_states_are_outside_the_support():
     pi = np.array([[1, 0], [1, 0], [0, 1]], dtype=float)
     c = cg.exact_centroid(mdp, pi, model="opt")
     np.testing.assert_array_equal(c.support, [True, True, False])
-    np.testing.assert_array_equal(c.reward[2], [0.5, 0.5])
+    np.testing.assert_array_equal(c.reward[2], [-0.5, -0.5])
     # The estimate from the recorded episodes (no action at the terminal state) agrees.
     demos = demos_from([[(0, 0), (1, 0)]] * 3, 3, 2)
     np.testing.assert_array_equal(cg.estimate_centroid(demos, model="opt").reward, c.reward)
@@ -281,7 +281,7 @@ def test_estimators_formulas_and_never_nan_or_inf():
                 visited = Ns > 0
                 pi_hat = np.maximum(pi_min, N / np.maximum(1, Ns)[:, None])
                 if model == "opt":
-                    exp = np.where(visited[:, None], (N > 0).astype(float), 1.0 / A)
+                    exp = np.where(visited[:, None], (N > 0).astype(float), 1.0 / A) - 1.0
                 elif model == "mce":
                     exp = np.log(pi_hat)
                 else:
@@ -422,3 +422,29 @@ def test_bad_input_is_refused_with_named_arguments():
         cg.sample_bound(mdp, np.full((3, 2), 0.5), model="mce", horizon=3, delta=0.1, epsilon=0.1, pi_min=0.6)
     with pytest.raises(ValueError, match="n_states"):
         cg.transfer(demos, chain_mdp(4), model="opt")
+
+
+def test_recorded_frozenlake_estimate_matches_exact_with_terminal_holes():
+    """End to end with the recorder: FrozenLake's holes and goal are terminal (no action
+    recorded there), and the OPT estimate equals the exact centroid once every support
+    state has been seen."""
+    import gymnasium as gym
+
+    env = gym.make("FrozenLake-v1", is_slippery=True)
+    mdp, reward, _ = cg.TabularMDP.from_env(env, gamma=0.95)
+    assert mdp.terminal.sum() == 5  # four holes and the goal
+    expert = cg.expert_policy(mdp, reward, model="opt")
+    exact = cg.exact_centroid(mdp, expert, model="opt")
+    assert not exact.support[mdp.terminal].any()
+    demos = cg.collect(env, expert, n_episodes=300, seed=0)
+    est = cg.estimate_centroid(demos, model="opt")
+    np.testing.assert_array_equal(est.support, exact.support)
+    np.testing.assert_array_equal(est.reward, exact.reward)
+    # Planning on it in M recovers an optimal policy for the true reward (prop: int IL).
+    V_star = cg.value_iteration(mdp, reward)[0] @ mdp.initial
+    V = cg.policy_evaluation(mdp, cg.plan(mdp, est), reward) @ mdp.initial
+    assert V == pytest.approx(V_star, abs=1e-8)
+    # Why the OPT form is shifted by -1: with the form as printed (1 / 0 / 1/A, all >= 0)
+    # ending an episode forfeits reward, and the planned policy avoids the goal.
+    V_printed = cg.policy_evaluation(mdp, cg.plan(mdp, est.reward + 1.0), reward) @ mdp.initial
+    assert V_printed < 0.5 * V_star

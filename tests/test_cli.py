@@ -90,7 +90,10 @@ def test_errors_are_one_line_and_exit_1(tmp_path, monkeypatch, capsys, argv, nee
     assert "Traceback" not in err
 
 
-@pytest.mark.parametrize("command", [[], ["collect"], ["estimate"], ["transfer"], ["plot"], ["bench"], ["demo"]])
+COMMANDS = [[], ["collect"], ["estimate"], ["transfer"], ["plot"], ["bench"], ["demo"]]
+
+
+@pytest.mark.parametrize("command", COMMANDS)
 def test_help_everywhere(capsys, command):
     with pytest.raises(SystemExit) as exc:
         main([*command, "--help"])

@@ -143,3 +143,40 @@ def test_bad_input_names_the_argument():
         expected_suboptimality(mdp, np.ones((4, 2)), np.zeros((3, 4, 2)))
     with pytest.raises(ValueError, match="same states"):
         occupancy_l1(mdp, np.full((4, 2), 0.5), line(3), np.full((3, 2), 0.5))
+
+
+def test_scenario_scores_end_to_end():
+    """A tiny scenario: the oracle scores 0, the exact centroid is optimal for the
+    criterion it minimises (0 up to sampling error), the same seed gives the same scores."""
+    from centroid_gym.scenarios import EnvConfig, Scenario, run_scenario
+
+    grid = {"size": 3, "start": (0, 0), "reward": [(2, 2)]}
+    sc = Scenario(
+        name="tiny",
+        title="tiny",
+        source=EnvConfig("centroid_gym/GridWorld-v0", grid),
+        target=EnvConfig("centroid_gym/GridWorld-v0", {**grid, "reversed": True}),
+        model="birl",
+        temperature=0.5,
+        gamma=0.9,
+        target_gammas=(0.8,),
+        n_episodes=30,
+        horizon=10,
+    )
+    methods = ["centroid-birl", "centroid-exact", "bc", "oracle"]
+    run = run_scenario(sc, seed=3, methods=methods, n_feasible=400)
+    by = {r.method: r for r in run.results}
+    assert by["oracle"].suboptimality == pytest.approx(0.0, abs=1e-9)
+    exact = by["centroid-exact"]
+    assert abs(exact.expected_suboptimality) <= 3 * exact.expected_stderr + 1e-9
+    assert all(r.violation == 0.0 and r.seconds >= 0 for r in run.results)
+    again = run_scenario(sc, seed=3, methods=methods, n_feasible=400)
+    for a, b in zip(run.results, again.results, strict=True):
+        assert (a.suboptimality, a.expected_suboptimality, a.occupancy_l1) == (
+            b.suboptimality,
+            b.expected_suboptimality,
+            b.occupancy_l1,
+        )
+        np.testing.assert_array_equal(a.policy, b.policy)
+    with pytest.raises(ValueError, match="methods"):
+        run_scenario(sc, methods=["nope"])

@@ -136,11 +136,30 @@ def test_bad_inputs():
         sample_feasible_rewards(mdp, pi, model="mce", n=1, rng=rng)
     soft = np.full((4, 5), 0.2)
     soft[:, 0], soft[:, 1] = 0.001, 0.399
-    with pytest.raises(ValueError, match="advantage_bound=0.1 is below"):
+    with pytest.raises(ValueError, match=r"advantage_bound=0\.1 is below"):
         sample_feasible_rewards(mdp, soft, model="birl", n=1, rng=rng, advantage_bound=0.1)
-    with pytest.raises(TypeError, match="rng must be a numpy.random.Generator"):
+    with pytest.raises(TypeError, match=r"rng must be a numpy\.random\.Generator"):
         sample_feasible_rewards(mdp, pi, model="opt", n=1, rng=0)
     with pytest.raises(ValueError, match="expert_policy must have shape"):
         sample_feasible_rewards(mdp, pi[:3], model="opt", n=1, rng=rng)
     with pytest.raises(ValueError, match="n must be an integer >= 1"):
         sample_hypercube_rewards(mdp, n=0, rng=rng)
+
+
+def test_mean_of_mce_draws_is_the_centroid_and_sparse_equals_dense():
+    """Theorem thr: centroid MCE: the mean is lambda log pi_E (E V = 0)."""
+    import scipy.sparse as sp
+
+    mdp = grid(2, 3)
+    lam = 0.5
+    pi = soft_expert(mdp, seed=9, temperature=1.0)
+    R = sample_feasible_rewards(mdp, pi, model="mce", n=4000, rng=np.random.default_rng(10), temperature=lam)
+    se = R.std(axis=0) / np.sqrt(4000)
+    assert np.all(np.abs(R.mean(axis=0) - lam * np.log(pi)) <= 5 * se)
+    sparse = cg.TabularMDP(sp.csr_array(mdp.dense_transitions().reshape(30, 6)), mdp.initial, mdp.gamma)
+    for model in ("opt", "birl"):
+        a = sample_feasible_rewards(mdp, pi if model == "birl" else goal_expert(mdp, 5), model=model, n=3,
+                                    rng=np.random.default_rng(11))
+        b = sample_feasible_rewards(sparse, pi if model == "birl" else goal_expert(mdp, 5), model=model, n=3,
+                                    rng=np.random.default_rng(11))
+        np.testing.assert_allclose(a, b, atol=1e-12)

@@ -61,6 +61,22 @@ def datasets(draw):
     )
 
 
+def _opt_rescaling() -> tuple[float, float]:
+    """``(a, b)`` such that ``exact_centroid(..., model="opt")`` is ``a c + b`` for the
+    paper's form ``c`` (1 / 0 on the support, 1/A off it), read off a 2-state MDP where
+    the expert at state 0 never leaves it (so all three values occur)."""
+    P = np.zeros((2, 2, 2))
+    P[:, :, 0] = 1.0
+    reward = cg.exact_centroid(cg.TabularMDP(P, [1.0, 0.0], 0.9), np.eye(2)[[0, 0]], model="opt").reward
+    one, zero, outside = reward[0, 0], reward[0, 1], reward[1, 0]
+    a = one - zero
+    assert a > 0 and outside == pytest.approx(zero + a / 2)
+    return float(a), float(zero)
+
+
+OPT_RESCALING = _opt_rescaling()
+
+
 def _estimate(demos: cg.Demonstrations, model: str, first_visit: bool) -> cg.Centroid:
     return cg.estimate_centroid(demos, model=model, pi_min=1e-3, first_visit=first_visit)
 
@@ -116,8 +132,13 @@ def test_estimates_are_finite_and_have_the_documented_form(demos):
     S, A = demos.n_states, demos.n_actions
     opt = _estimate(demos, "opt", False)
     visited = np.bincount(demos.states, minlength=S) > 0
-    assert set(np.unique(opt.reward[visited])) <= {0.0, 1.0}
-    assert np.all(opt.reward[~visited] == 1.0 / A)
+    # Algorithm alg: opt: 1 on the visited pairs, 0 on the other actions of visited states,
+    # 1/A elsewhere; the library returns the rescaling a c + b that exact_centroid uses.
+    seen = np.zeros((S, A), dtype=bool)
+    seen[demos.states, demos.actions] = True
+    paper = np.where(visited[:, None], seen.astype(np.float64), 1.0 / A)
+    a, b = OPT_RESCALING
+    np.testing.assert_allclose(opt.reward, a * paper + b, rtol=0, atol=1e-15)
     birl = _estimate(demos, "birl", False)
     assert np.all(np.isfinite(birl.reward)) and np.all(birl.reward <= 0)
     np.testing.assert_array_equal(birl.reward[visited].max(axis=1), 0.0)

@@ -83,6 +83,15 @@ def _flat_sample(model: str, name: str, temperature: float):
     )
 
 
+def _exact_rescaling(library: np.ndarray, closed: np.ndarray) -> tuple[float, float]:
+    """``(a, b)`` with ``library == a * closed + b`` entry by entry and ``a > 0``: the
+    library may return any rescaling of the theorem's form (its footnote), no other."""
+    (a, b), *_ = np.linalg.lstsq(np.stack([closed.ravel(), np.ones(closed.size)], axis=1), library.ravel())
+    assert a > 0
+    np.testing.assert_allclose(library, a * closed + b, rtol=0, atol=1e-12)
+    return float(a), float(b)
+
+
 def _within(mean: np.ndarray, expected: np.ndarray, se: np.ndarray) -> None:
     z = np.abs(mean - expected) / se
     assert z.max() <= Z, f"Monte Carlo mean off by {z.max():.2f} standard errors:\n{mean}\nvs\n{expected}"
@@ -153,8 +162,8 @@ def test_centroid_opt_theorem_by_brute_force(name):
     _within(mean, C2_OPT / 2 * (closed - 1), se)
     library = cg.exact_centroid(cg.TabularMDP(P, initial, GAMMA), np.eye(A)[expert], model="opt")
     np.testing.assert_array_equal(library.support, on_support)
-    np.testing.assert_allclose(library.reward, closed, rtol=0, atol=1e-15)
-    _within(mean, C2_OPT / 2 * (library.reward - 1), se)
+    a, b = _exact_rescaling(library.reward, closed)
+    _within(mean, C2_OPT / 2 * ((library.reward - b) / a - 1), se)
     # Every extension of pi_E off S_E has the same volume: vol = A^(S-|S_E|) 2^S C1^S C2^S(A-1).
     vol = A ** (S - on_support.sum()) * 2**S * C1_OPT**S * C2_OPT ** (S * (A - 1))
     _within(np.array(sample.volume), np.array(vol), np.array(sample.volume_se))
@@ -187,8 +196,36 @@ def test_centroid_mce_birl_theorems_by_brute_force(model, name):
     _within(mean, temperature * closed, se)
     library = cg.exact_centroid(cg.TabularMDP(P, np.eye(len(P))[0], GAMMA), pi, model=model)
     assert library.support.all()
-    np.testing.assert_allclose(library.reward, closed, rtol=0, atol=1e-12)
-    _within(mean, temperature * library.reward, se)
+    a, b = _exact_rescaling(library.reward, closed)
+    _within(mean, temperature * (library.reward - b) / a, se)
+
+
+@pytest.mark.parametrize("model", ["mce", "birl"])
+def test_same_vol_mce_birl_two_experts_get_the_same_volume(model):
+    """prop: same vol MCE / prop: same vol BIRL: with C2 >= temperature log(1/pi_min), two
+    experts' feasible sets in R^m_M have the same S-dimensional volume, the proof's
+    sqrt(det(J^T J)) (2 C1)^S (J = E - gamma P), measured in an orthonormal frame."""
+    P = vt.two_state_mdp()
+    S, A, _ = P.shape
+    experts = [np.array([[0.3, 0.7], [0.6, 0.4]]), np.array([[0.5, 0.5], [0.1, 0.9]])]
+    temperature = 0.7
+    c1 = (2 + temperature * np.log(A)) / (1 - GAMMA) if model == "mce" else 1 / (1 - GAMMA)
+    c2 = max(c1, temperature * np.log(1 / min(pi.min() for pi in experts)))
+    J = (np.eye(S)[:, None, :] - GAMMA * P).reshape(S * A, S)
+    expected = np.sqrt(np.linalg.det(J.T @ J)) * (2 * c1) ** S
+    for i, pi in enumerate(experts):
+        s = vt.sample_flat_set(
+            P,
+            GAMMA,
+            pi,
+            model=model,
+            temperature=temperature,
+            c1=c1,
+            c2=c2,
+            n=30_000,
+            rng=np.random.default_rng(20 + i),
+        )
+        _within(np.array(s.volume), np.array(expected), np.array(s.volume_se))
 
 
 def test_birl_condition_of_the_paper_on_c2_is_not_sufficient():
@@ -335,3 +372,43 @@ def test_library_feasible_sampler_mce_birl_matches_brute_force(model, name):
         advantage_bound=c2,
     )
     _same_distribution(brute, library)
+
+
+def test_sample_opt_bound_recovers_the_exact_centroid():
+    """thr: sample OPT: N = sample_bound(model="opt") trajectories give the exact OPT centroid
+    in at least 1 - delta of independent batches, while a single trajectory often does not;
+    and visit_probability (p_min^H) matches this file's own trajectory sampler."""
+    P, initial, expert = vt.sample_opt_mdp()
+    gamma, horizon = 0.9, 12
+    mdp, pi = cg.TabularMDP(P, initial, gamma), np.eye(P.shape[1])[expert]
+    p = cg.visit_probability(mdp, pi, horizon=horizon)
+    states, _ = vt.sample_paths(P, pi, initial, n=50_000, horizon=horizon, rng=np.random.default_rng(30))
+    freq = vt.visit_frequency(states, len(P))
+    live = p < 1
+    _within(freq[live], p[live], np.sqrt(p[live] * (1 - p[live]) / len(states)))
+    np.testing.assert_array_equal(freq[~live], 1.0)
+    repeats = 200
+    for delta in (0.1, 0.3):
+        N = cg.sample_bound(mdp, pi, model="opt", horizon=horizon, delta=delta)
+        fails = vt.opt_recovery_failures(
+            P,
+            gamma,
+            initial,
+            expert,
+            horizon=horizon,
+            n_trajectories=N,
+            repeats=repeats,
+            rng=np.random.default_rng(31),
+        )
+        assert fails / repeats <= delta
+    one = vt.opt_recovery_failures(
+        P,
+        gamma,
+        initial,
+        expert,
+        horizon=horizon,
+        n_trajectories=1,
+        repeats=repeats,
+        rng=np.random.default_rng(32),
+    )
+    assert one / repeats > 0.3

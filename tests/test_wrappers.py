@@ -130,3 +130,8 @@ def test_bad_input():
         cg.CentroidReward(gym.make("CartPole-v1"), np.zeros((2, 2)))
     with pytest.raises(RuntimeError, match="before reset"):
         cg.CentroidReward(env, np.zeros((16, 4))).step(0)
+    w = cg.CentroidReward(gym.make("FrozenLake-v1"), np.zeros((16, 4)))
+    w.reset(seed=0)
+    for bad in (-1, 4):  # -1 would otherwise index the last column silently
+        with pytest.raises(ValueError, match=r"action must lie in .*\[0, 4\)"):
+            w.step(bad)

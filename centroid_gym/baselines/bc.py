@@ -87,7 +87,8 @@ def bc_transfer(
         policy = np.where(on[:, None], pi, 1.0 / A)
     expected_cost = within = None
     if cost is not None:
-        a_c, _ = cost_constraint(target, cost, budget)
+        a_c, b_c = cost_constraint(target, cost, budget)
         expected_cost = float(occupancy(target, policy).ravel() @ a_c) / (1.0 - target.gamma)
-        within = bool(expected_cost <= float(budget) + BUDGET_RTOL * max(1.0, abs(float(budget))))  # type: ignore[arg-type]
+        k = b_c / (1.0 - target.gamma)  # the budget, as cost_constraint checked it
+        within = bool(expected_cost <= k + BUDGET_RTOL * max(1.0, k))
     return BCResult(policy=policy, support=on, expected_cost=expected_cost, within_budget=within)

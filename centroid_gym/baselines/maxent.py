@@ -47,8 +47,8 @@ from centroid_gym.planning import (
 
 __all__ = ["MaxEntResult", "maxent_irl"]
 
-#: Up to this many states the soft policy evaluation is a dense solve.
-DENSE_MAX_STATES = 3000
+#: Up to this many states the solver keeps the transitions dense and solves densely.
+DENSE_MAX_STATES = 1000
 
 
 @dataclass(frozen=True)
@@ -85,36 +85,52 @@ class _SoftSolver:
         self.mdp, self.lam, self.tol = mdp, lam, tol
         self.live = ~mdp.terminal
         self.policy: np.ndarray | None = None
-        self.V: np.ndarray | None = None
+        small = mdp.n_states <= DENSE_MAX_STATES
+        self.dense = mdp.dense_transitions() if small else None
+
+    def _W(self, pi: np.ndarray) -> np.ndarray | sp.csc_array:
+        """``I - gamma P_pi``: dense from the cached ``(S, A, S)`` transitions when small."""
+        mdp, S = self.mdp, self.mdp.n_states
+        if self.dense is not None:
+            return np.eye(S) - mdp.gamma * np.einsum("sa,sat->st", pi, self.dense)
+        return sp.csc_array(sp.eye_array(S) - mdp.gamma * sp.csr_array(policy_transitions(mdp, pi)))
 
     def _evaluate(self, pi: np.ndarray, r: np.ndarray) -> np.ndarray:
         """Soft values ``V = r_pi - lambda sum_a pi log pi + gamma P_pi V`` (0 on terminals)."""
-        mdp = self.mdp
         with np.errstate(divide="ignore", invalid="ignore"):
             ent = -np.where(pi > 0, pi * np.log(pi), 0.0).sum(axis=1)
         rhs = (pi * r).sum(axis=1) + self.lam * np.where(self.live, ent, 0.0)
-        P_pi = policy_transitions(mdp, pi)
-        S = mdp.n_states
-        if S <= DENSE_MAX_STATES:
-            dense = P_pi.toarray() if sp.issparse(P_pi) else P_pi
-            return np.linalg.solve(np.eye(S) - mdp.gamma * dense, rhs)
-        return splu(sp.csc_array(sp.eye_array(S) - mdp.gamma * sp.csr_array(P_pi))).solve(rhs)
+        W = self._W(pi)
+        return np.linalg.solve(W, rhs) if self.dense is not None else splu(W).solve(rhs)
+
+    def occupancy(self, pi: np.ndarray) -> np.ndarray:
+        """``d(s, a)`` of ``pi``: ``(I - gamma P_pi^T) d_s = (1 - gamma) mu0`` (as
+        :func:`centroid_gym.occupancy`, on the cached transitions)."""
+        rhs = (1.0 - self.mdp.gamma) * np.asarray(self.mdp.initial)
+        W = self._W(pi)
+        d_s = np.linalg.solve(W.T, rhs) if self.dense is not None else splu(W).solve(rhs, trans="T")
+        return np.clip(d_s, 0.0, None)[:, None] * pi
 
     def solve(self, r: np.ndarray, max_iter: int = 100) -> np.ndarray:
+        """The soft-optimal policy of ``r``: policy evaluation, then softmax improvement,
+        until the soft Bellman residual of the evaluated values is at most
+        ``tol (1 - gamma) max(1, max|V|)``, so they are within ``tol`` of ``V*`` (relatively)."""
         mdp, lam = self.mdp, self.lam
         if self.policy is None:
             _, Q = soft_value_iteration(mdp, r, temperature=lam, tol=self.tol)
             self.policy = boltzmann_policy(Q, temperature=lam)
-            self.V = None
             return self.policy
-        pi, V_old = self.policy, self.V
+        pi = self.policy
+        r_eff = np.where(self.live[:, None], r, 0.0)
         for _ in range(max_iter):
-            V = self._evaluate(pi, r)
-            pi = boltzmann_policy(r + mdp.gamma * mdp.expected_next(V), temperature=lam)
-            if V_old is not None and np.abs(V - V_old).max() <= self.tol * max(1.0, np.abs(V).max()):
+            V = self._evaluate(pi, r_eff)
+            Q = r_eff + mdp.gamma * mdp.expected_next(V)
+            m = Q.max(axis=1)
+            soft = np.where(self.live, m + lam * np.log(np.exp((Q - m[:, None]) / lam).sum(axis=1)), 0.0)
+            pi = boltzmann_policy(Q, temperature=lam)
+            if np.abs(soft - V).max() <= self.tol * (1.0 - mdp.gamma) * max(1.0, np.abs(V).max()):
                 break
-            V_old = V
-        self.policy, self.V = pi, V
+        self.policy = pi
         return pi
 
 
@@ -174,10 +190,10 @@ def maxent_irl(
     solver = _SoftSolver(source, lam, tol=1e-10)
     steps = 0
     for steps in range(1, n_iter + 1):  # noqa: B007  (steps is reported)
-        diff = d_E - occupancy(source, solver.solve(r))
+        diff = d_E - solver.occupancy(solver.solve(r))
         if np.abs(diff).sum() <= tol:
             break
-        r += scale * diff
+        r += scale * np.where(source.terminal[:, None], 0.0, diff)  # no reward on terminals
     # The gap reported is that of the soft-optimal policy of the returned reward, from
     # soft value iteration (independent of the warm-started solver).
     _, Q = soft_value_iteration(source, r, temperature=lam)

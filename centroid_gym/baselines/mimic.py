@@ -126,7 +126,7 @@ def mimic(
     if x is None:
         best = min_expected_cost(target, cost)
         raise ValueError(
-            f"budget {float(budget):.6g} is infeasible: no policy has an expected discounted "  # type: ignore[arg-type]
+            f"budget {budget!r} is infeasible: no policy has an expected discounted "
             f"cost below {best:.6g} from the start distribution of the target MDP"
         )
     d = np.clip(x[:SA], 0.0, None).reshape(target.n_states, target.n_actions)

@@ -45,6 +45,8 @@ GREEDY_ATOL = 1e-10
 #: Exact recomputation of ``G`` after this many Sherman-Morrison updates, and of ``Q``
 #: after this many chain steps.
 REFRESH_UPDATES, REFRESH_STEPS = 1000, 2000
+#: Recorded samples kept for the effective sample size (evenly spaced).
+MAX_STORED = 2000
 
 
 @dataclass(frozen=True)
@@ -58,8 +60,9 @@ class PolicyWalkResult:
     acceptance_rate: float
     """Accepted proposals over all steps (burn-in included)."""
     ess: np.ndarray
-    """``(S, A)`` effective sample size of each coordinate of the recorded samples
-    (batch means over about ``sqrt(n_samples)`` batches)."""
+    """``(S, A)`` effective sample size of each coordinate: Geyer's initial monotone
+    sequence estimator on at most ``MAX_STORED`` evenly spaced recorded samples (so at
+    most that many; 1 for a coordinate that never moved)."""
     n_steps: int
     """Chain steps taken: ``burn_in + n_samples * thinning``."""
     n_replans: int
@@ -286,11 +289,9 @@ def policy_walk(
     chain = _Chain(source, N, beta, (-1.0 + delta * k).reshape(S, A))
 
     n_steps = burn_in + n_samples * thinning
-    n_batches = max(2, math.isqrt(n_samples)) if n_samples >= 4 else 1
-    batch_size = n_samples // n_batches
+    every = -(-n_samples // MAX_STORED)  # keep one recorded sample in `every`
+    stored = np.zeros((-(-n_samples // every), S * A))
     total = np.zeros(S * A)
-    total_sq = np.zeros(S * A)
-    batch_sums = np.zeros((n_batches, S * A))
     accepted = replans = recorded = 0
     chunk = 65536
     for start in range(0, n_steps, chunk):
@@ -310,17 +311,16 @@ def policy_walk(
                     k[j] = kj
                 replans += rep
             if (t + 1) % REFRESH_STEPS == 0:
+                chain.r[:] = (-1.0 + delta * k).reshape(S, A)  # exact grid values, no drift
                 chain.refresh()
             if t >= burn_in and (t - burn_in + 1) % thinning == 0:
                 x = chain.r.ravel()
                 total += x
-                total_sq += x * x
-                b = recorded // batch_size if batch_size else 0
-                if b < n_batches:
-                    batch_sums[b] += x
+                if recorded % every == 0:
+                    stored[recorded // every] = x
                 recorded += 1
     mean = total / recorded
-    ess = _batch_means_ess(total, total_sq, batch_sums, recorded, batch_size, n_batches)
+    ess = geyer_ess(stored)
     reward = mean.reshape(S, A)
     return PolicyWalkResult(
         reward=reward,
@@ -332,16 +332,26 @@ def policy_walk(
     )
 
 
-def _batch_means_ess(
-    total: np.ndarray, total_sq: np.ndarray, batch_sums: np.ndarray, n: int, b: int, n_batches: int
-) -> np.ndarray:
-    """``n var(x) / (b var(batch means))`` per coordinate (``n`` where the chain is flat)."""
-    mean = total / n
-    var = np.maximum(total_sq / n - mean**2, 0.0)
-    if n_batches < 2 or b < 1:
-        return np.full(total.shape, float(n))
-    bm = batch_sums / b
-    var_bm = bm.var(axis=0, ddof=1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ess = np.where(var_bm > 0, n * var / (b * var_bm), float(n))
-    return np.minimum(ess, float(n))
+def geyer_ess(x: np.ndarray) -> np.ndarray:
+    """Effective sample size of each column of ``x: (m, d)``, a stretch of a Markov chain,
+    by Geyer's initial monotone sequence estimator (autocovariances by FFT).
+
+    Returns ``(d,)`` values in ``[1, m]``; 1 for a column that never changes.
+    """
+    m = x.shape[0]
+    if m < 4:
+        return np.ones(x.shape[1])
+    xc = x - x.mean(axis=0)
+    f = np.fft.rfft(xc, n=2 * m, axis=0)
+    acov = np.fft.irfft(f * np.conj(f), n=2 * m, axis=0)[:m] / m
+    var = acov[0]
+    moving = var > 1e-300
+    rho = acov[:, moving] / var[moving]
+    K = m // 2
+    pairs = rho[0 : 2 * K : 2] + rho[1 : 2 * K : 2]  # Gamma_k = rho_2k + rho_2k+1
+    positive = np.cumprod(pairs > 0, axis=0).astype(bool)  # the initial positive sequence
+    mono = np.minimum.accumulate(np.where(positive, pairs, 0.0), axis=0)  # made monotone
+    tau = -1.0 + 2.0 * mono.sum(axis=0)
+    ess = np.ones(x.shape[1])
+    ess[moving] = np.clip(m / np.maximum(tau, 1e-12), 1.0, float(m))
+    return ess

@@ -1,0 +1,194 @@
+"""Sample complexity: estimation error and transfer loss against the number N of
+demonstrations, beside the bounds of the sample-complexity theorems.
+
+    .venv/bin/python benchmarks/sample_complexity.py           # N up to 3e4, 20 datasets each
+    .venv/bin/python benchmarks/sample_complexity.py --quick   # N up to 3e3, 6 datasets each
+
+Setting: a 3x3 gridworld with slip 0.2 (every state reachable, so the conditions of
+``thr: centroid MCE`` and ``thr: centroid BIRL`` hold), start in the centre, reward in a
+corner, gamma = 0.9, trajectories of H = S = 9 steps (the theorems ask H >= S). The
+estimators count first visits only (equation ``eq: def N sa``, what the theorems
+analyse), with pi_min' = the expert's smallest probability.
+
+Measured, over independent datasets per N:
+* OPT (deterministic expert): the frequency with which the estimate equals the exact
+  centroid, beside ``1 - |S_E| exp(-N p_min^H)``, the probability that ``thr: sample
+  OPT`` guarantees (its bound solved for delta).
+* MCE, BIRL: the 90% quantile of ``||r_hat - r||_inf`` beside the epsilon that
+  ``thr: sample MCE`` / ``thr: sample BIRL`` guarantee with probability 0.9 at that N.
+* Transfer: planning on r_hat in the reversed grid (gamma' = 0.9), the loss
+  ``max V(r) - V^{pi_hat}(r)`` under the exact centroid r, beside the bound
+  ``2 epsilon(N) / (1 - gamma')`` that ``prop: bound diff r`` gives.
+
+Writes benchmarks/results/sample_complexity.md and sample_complexity.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+from tqdm.auto import tqdm
+
+import centroid_gym as cg
+from centroid_gym.centroids import estimate_centroid, exact_centroid, sample_bound, visit_probability
+from centroid_gym.evaluation import policy_value
+from centroid_gym.plotting import save_figure
+
+RESULTS = Path(__file__).resolve().parent / "results"
+DELTA = 0.1
+
+
+def grid(reversed_: bool) -> cg.TabularModel:
+    import centroid_envs  # noqa: F401  (registers the ids)
+    import gymnasium as gym
+
+    env = gym.make(
+        "centroid_gym/GridWorld-v0", size=3, start=(1, 1), slip=0.2, reward=[(0, 2)], reversed=reversed_
+    )
+    return cg.TabularMDP.from_env(env, gamma=0.9)
+
+
+def sample_demos(mdp: cg.TabularMDP, policy: np.ndarray, n: int, horizon: int, rng) -> cg.Demonstrations:
+    """``n`` trajectories of ``horizon`` steps, all simulated at once from the model."""
+    S, A = mdp.n_states, mdp.n_actions
+    P = mdp.dense_transitions().reshape(S * A, S)
+    cum_pi, cum_P = np.cumsum(policy, axis=1), np.cumsum(P, axis=1)
+    s = rng.choice(S, size=n, p=np.asarray(mdp.initial))
+    states, actions = np.empty((n, horizon), np.int64), np.empty((n, horizon), np.int64)
+    for t in range(horizon):  # a loop over the H steps, vectorised over the n trajectories
+        a = np.minimum((cum_pi[s] < rng.random((n, 1))).sum(axis=1), A - 1)
+        states[:, t], actions[:, t] = s, a
+        s = np.minimum((cum_P[s * A + a] < rng.random((n, 1))).sum(axis=1), S - 1)
+    return cg.Demonstrations(
+        states=states.ravel(),
+        actions=actions.ravel(),
+        episode_starts=np.arange(n + 1, dtype=np.int64) * horizon,
+        n_states=S,
+        n_actions=A,
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--out", default=str(RESULTS))
+    args = parser.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    Ns = np.array([10, 30, 100, 300, 1000, 3000] + ([] if args.quick else [10000, 30000]))
+    reps = 6 if args.quick else 20
+    source, target = grid(False), grid(True)
+    mdp, H = source.mdp, source.mdp.n_states
+    target_mdp = target.mdp
+    t0 = time.perf_counter()
+
+    experts = {
+        "opt": cg.expert_policy(mdp, source.reward, model="opt"),
+        "mce": cg.expert_policy(mdp, source.reward, model="mce", temperature=1.0),
+        "birl": cg.expert_policy(mdp, source.reward, model="birl", temperature=1.0),
+    }
+    p_min = {}
+    for m, pi in experts.items():
+        p_min[m] = float(visit_probability(mdp, pi, horizon=H)[cg.support(mdp, pi)].min())
+    rows, curves = [], {}
+    for model, pi in experts.items():
+        pi_min = float(pi[cg.support(mdp, pi)].min()) if model != "opt" else 1e-6
+        exact = exact_centroid(mdp, pi, model=model, pi_min=pi_min)
+        best = cg.plan(target_mdp, exact.reward)
+        v_best = policy_value(target_mdp, best, exact.reward)
+        if model == "opt":
+            n_sup = int(exact.support.sum())
+            bound = np.clip(1.0 - n_sup * np.exp(-Ns * p_min[model]), 0.0, 1.0)
+            eps_bound = None
+        else:
+            # The bound scales as 1 / sqrt(N): solve it once at epsilon = 0.5.
+            n_half = sample_bound(mdp, pi, model=model, horizon=H, delta=DELTA, epsilon=0.5, pi_min=pi_min)
+            eps_bound = 0.5 * np.sqrt(n_half / Ns)
+        measured, loss = [], []
+        rng = np.random.default_rng([*b"sample-complexity", len(model)])
+        for N in tqdm(Ns, desc=model, file=sys.stderr):
+            errs, losses = [], []
+            for _ in range(reps):
+                demos = sample_demos(mdp, pi, int(N), H, rng)
+                est = estimate_centroid(demos, model=model, pi_min=pi_min, first_visit=True)
+                errs.append(
+                    float(np.array_equal(est.reward, exact.reward))
+                    if model == "opt"
+                    else float(np.abs(est.reward - exact.reward).max())
+                )
+                pi_hat = cg.plan(target_mdp, est.reward)
+                losses.append(v_best - policy_value(target_mdp, pi_hat, exact.reward))
+            measured.append(np.mean(errs) if model == "opt" else np.quantile(errs, 1 - DELTA))
+            loss.append(np.quantile(losses, 1 - DELTA))
+        curves[model] = (np.array(measured), np.array(loss), bound if model == "opt" else eps_bound)
+        for i, N in enumerate(Ns):
+            rows.append(
+                (
+                    model.upper(),
+                    int(N),
+                    f"{measured[i]:.3g}",
+                    f"{(bound[i] if model == 'opt' else eps_bound[i]):.3g}",
+                    f"{loss[i]:.3g}",
+                    "" if eps_bound is None else f"{2 * eps_bound[i] / (1 - target_mdp.gamma):.3g}",
+                )
+            )
+
+    fig, axes = plt.subplots(1, 3, figsize=(14, 3.8))
+    m, _, b = curves["opt"]
+    axes[0].plot(Ns, m, "o-", label="measured P(r_hat = r)")
+    axes[0].plot(Ns, b, "--", label="thm sample OPT: 1 - |S_E| exp(-N p_min)")
+    axes[0].set(xscale="log", xlabel="N trajectories", ylabel="probability", title="OPT: exact recovery")
+    for model, color in (("mce", "C1"), ("birl", "C2")):
+        m, loss, b = curves[model]
+        axes[1].plot(Ns, m, "o-", color=color, label=f"{model.upper()} measured (90% quantile)")
+        axes[1].plot(Ns, b, "--", color=color, label=f"{model.upper()} bound (delta 0.1)")
+        axes[2].plot(Ns, np.maximum(loss, 1e-6), "o-", color=color, label=f"{model.upper()} measured")
+        axes[2].plot(Ns, 2 * b / (1 - target_mdp.gamma), "--", color=color, label=f"{model.upper()} bound")
+    axes[2].plot(Ns, np.maximum(curves["opt"][1], 1e-6), "o-", color="C0", label="OPT measured")
+    axes[1].set(xscale="log", yscale="log", xlabel="N trajectories", ylabel="||r_hat - r||_inf",
+                title="MCE, BIRL: estimation error")
+    axes[2].set(xscale="log", yscale="log", xlabel="N trajectories", ylabel="value loss in M'",
+                title="transfer loss, reversed grid (0 drawn at 1e-6)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    save_figure(fig, out / "sample_complexity.png")
+
+    head = ["model", "N", "measured", "bound", "transfer loss", "loss bound"]
+    lines = [
+        "# Sample complexity",
+        "",
+        "3x3 grid, slip 0.2, gamma 0.9, H = S = 9, first-visit counts, "
+        f"{reps} datasets per N, delta = {DELTA}; p_min^H: "
+        + ", ".join(f"{k.upper()} {v:.3f}" for k, v in p_min.items())
+        + f". {time.perf_counter() - t0:.0f} s in all.",
+        "",
+        "OPT: *measured* is the frequency of exact recovery, *bound* the probability that "
+        "`thr: sample OPT` guarantees. MCE, BIRL: *measured* is the 90% quantile of the sup-norm "
+        "error, *bound* the epsilon the theorems guarantee with probability 0.9. *Transfer loss*: "
+        "90% quantile of max V(r) - V(pi_hat; r) in the reversed grid (gamma' 0.9) under the exact "
+        "centroid r; *loss bound*: 2 epsilon / (1 - gamma') from `prop: bound diff r`.",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+        *("| " + " | ".join(map(str, r)) + " |" for r in rows),
+        "",
+    ]
+    tmp = out / "sample_complexity.md.tmp"
+    tmp.write_text("\n".join(lines))
+    tmp.replace(out / "sample_complexity.md")
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
