@@ -56,23 +56,49 @@ def _row_max(Q: np.ndarray) -> np.ndarray:
     return m
 
 
-def _iterate(mdp: TabularMDP, r: np.ndarray, backup: Any, tol: float, max_iter: int, what: str):
+def _iterate(
+    mdp: TabularMDP,
+    r: np.ndarray,
+    backup: Any,
+    tol: float,
+    max_iter: int,
+    what: str,
+    *,
+    shift_invariant: bool = True,
+):
     """Run ``V <- backup(r + gamma P V)`` until ``V`` is within ``tol * max(1, max|V|)``
-    of the fixed point: a sweep changing ``V`` by ``delta`` leaves an error of at most
-    ``delta * gamma / (1 - gamma)`` (contraction)."""
+    of the fixed point ``V*``, in sup-norm.
+
+    With ``shift_invariant`` (the backup satisfies ``T(V + c) = T(V) + gamma c``, as the
+    hard and soft Bellman operators do) MacQueen's bounds apply: after a sweep with
+    change ``diff = T V - V``, ``V* - T V`` lies between ``k min(diff)`` and
+    ``k max(diff)``, ``k = gamma / (1 - gamma)``. We stop when that interval is narrow
+    enough and return its midpoint; the span of ``diff`` shrinks much faster than its
+    sup-norm (an order of magnitude fewer sweeps on random MDPs). Otherwise the plain
+    contraction bound ``|V* - T V| <= k max|diff|`` decides.
+    """
     V = np.zeros(mdp.n_states)
     gamma = mdp.gamma
-    stop = tol * (1.0 - gamma) / max(gamma, 1e-300)
+    k = gamma / (1.0 - gamma)
+    width = np.inf
     for _ in range(max_iter):
-        Q = r + gamma * mdp.expected_next(V)
-        V_new = backup(Q)
-        delta = np.abs(V_new - V).max()
+        V_new = backup(r + gamma * mdp.expected_next(V))
+        diff = V_new - V
         V = V_new
-        if delta <= stop * max(1.0, np.abs(V).max()):
-            break
+        lo, hi = float(diff.min()), float(diff.max())
+        scale = tol * max(1.0, float(np.abs(V).max()))
+        if shift_invariant:
+            width = k * (hi - lo) / 2.0
+            if width <= scale:
+                V = V + k * (hi + lo) / 2.0
+                break
+        else:
+            width = k * max(-lo, hi)
+            if width <= scale:
+                break
     else:
         warnings.warn(
-            f"{what} did not converge in max_iter={max_iter} sweeps (last change {delta:.3g}, "
+            f"{what} did not converge in max_iter={max_iter} sweeps (error bound {width:.3g}, "
             f"tol={tol:g}); raise max_iter or tol",
             ConvergenceWarning,
             stacklevel=3,
@@ -85,9 +111,8 @@ def value_iteration(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Optimal values by value iteration: ``V*(s) = max_a r(s,a) + gamma sum P V*``.
 
-    Stops once ``V`` is provably within ``tol * max(1, max|V|)`` of ``V*`` in sup-norm
-    (a sweep that changes ``V`` by ``delta`` leaves an error of at most
-    ``delta * gamma / (1 - gamma)``).
+    Stops once ``V`` is provably within ``tol * max(1, max|V|)`` of ``V*`` in sup-norm,
+    by MacQueen's bounds on ``V*`` (returning the midpoint of the bounds).
 
     Args:
         mdp: the MDP.
@@ -135,17 +160,15 @@ def soft_value_iteration(
     tol = check_positive(tol, name="tol")
     max_iter = check_int(max_iter, name="max_iter", minimum=1)
     if mdp.terminal.any():
-        # A terminal state earns nothing: no entropy bonus either (V = 0 there).
+        # A terminal state earns nothing, no entropy bonus either (V = 0 there). Pinning
+        # it breaks T(V + c) = T(V) + gamma c, so the plain contraction bound decides.
         live = ~mdp.terminal
 
-        def backup(Q: np.ndarray) -> np.ndarray:
+        def pinned(Q: np.ndarray) -> np.ndarray:
             return np.where(live, _soft_max(Q, lam), 0.0)
-    else:
 
-        def backup(Q: np.ndarray) -> np.ndarray:
-            return _soft_max(Q, lam)
-
-    return _iterate(mdp, r, backup, tol, max_iter, "soft_value_iteration")
+        return _iterate(mdp, r, pinned, tol, max_iter, "soft_value_iteration", shift_invariant=False)
+    return _iterate(mdp, r, lambda Q: _soft_max(Q, lam), tol, max_iter, "soft_value_iteration")
 
 
 def greedy_policy(Q: Any, *, atol: float = 1e-9) -> np.ndarray:
@@ -209,21 +232,37 @@ def policy_transitions(mdp: TabularMDP, policy: np.ndarray) -> np.ndarray | sp.c
 
 
 def _solve(
-    mdp: TabularMDP, M: np.ndarray | sp.csr_array, rhs: np.ndarray, tol: float, max_iter: int
+    mdp: TabularMDP,
+    M: np.ndarray | sp.csr_array,
+    rhs: np.ndarray,
+    tol: float,
+    max_iter: int,
+    *,
+    transposed: bool = False,
 ) -> np.ndarray:
-    """Solve ``x = rhs + gamma M x``: directly for small S, by fixed point otherwise."""
+    """Solve ``x = rhs + gamma M x``: directly for small S, by fixed point otherwise.
+
+    ``M`` is row-stochastic (``P_pi``: MacQueen's bounds in sup-norm, as in
+    :func:`_iterate`) or, with ``transposed``, column-stochastic (``P_pi^T``: the
+    iteration contracts in l1, so the l1 change decides).
+    """
     S, gamma = mdp.n_states, mdp.gamma
     if S <= DIRECT_SOLVE_MAX_STATES:
         dense = M.toarray() if sp.issparse(M) else M
         return np.linalg.solve(np.eye(S) - gamma * dense, rhs)
+    k = gamma / (1.0 - gamma)
     x = rhs.copy()
-    stop = tol * (1.0 - gamma) / max(gamma, 1e-300)
     for _ in range(max_iter):
         x_new = rhs + gamma * (M @ x)
-        delta = np.abs(x_new - x).max()
+        diff = x_new - x
         x = x_new
-        if delta <= stop * max(1.0, np.abs(x).max()):
-            return x
+        if transposed:
+            if k * np.abs(diff).sum() <= tol * max(1.0, float(np.abs(x).sum())):
+                return x
+        else:
+            lo, hi = float(diff.min()), float(diff.max())
+            if k * (hi - lo) / 2.0 <= tol * max(1.0, float(np.abs(x).max())):
+                return x + k * (hi + lo) / 2.0
     warnings.warn(
         f"the iterative solve did not converge in max_iter={max_iter} sweeps",
         ConvergenceWarning,
@@ -256,7 +295,7 @@ def occupancy(mdp: TabularMDP, policy: Any, *, tol: float = 1e-12, max_iter: int
     pi = check_policy(policy, mdp.n_states, mdp.n_actions)
     M = policy_transitions(mdp, pi).T
     M = M.tocsr() if sp.issparse(M) else M
-    d_s = _solve(mdp, M, (1.0 - mdp.gamma) * np.asarray(mdp.initial), tol, max_iter)
+    d_s = _solve(mdp, M, (1.0 - mdp.gamma) * np.asarray(mdp.initial), tol, max_iter, transposed=True)
     return np.clip(d_s, 0.0, None)[:, None] * pi
 
 

@@ -174,3 +174,60 @@ def test_model_value_matches_rollouts(env_id, kwargs, which):
     returns = _rollout_returns(env, policy, gamma, 600, 150, rng)  # gamma^150 ~ 1e-7
     stderr = returns.std(ddof=1) / np.sqrt(returns.size)
     assert abs(returns.mean() - value) <= 4 * stderr + 1e-6
+
+
+def test_sparse_nan_is_refused():
+    bad = sp.csr_array(np.array([[0.5, np.nan], [1.0, 0.0]]))
+    with pytest.raises(ValueError, match="transitions must be finite"):
+        cg.TabularMDP(bad, np.array([1.0, 0.0]), 0.9)
+
+
+class _ModelEnv(gym.Env):
+    """A two-state environment that offers its model through ``tabular_model``."""
+
+    observation_space = gym.spaces.Discrete(2)
+    action_space = gym.spaces.Discrete(1)
+
+    def __init__(self, model=None):
+        self._model = model
+
+    def tabular_model(self, *, gamma: float = 0.99):
+        if self._model is not None:
+            return self._model
+        mdp = chain(gamma=gamma)
+        return cg.TabularModel(mdp, np.array([[1.0], [0.0]]), np.zeros((2, 1)))
+
+
+def test_from_env_finds_tabular_model_through_wrappers_and_overrides_initial():
+    env = gym.wrappers.TimeLimit(gym.wrappers.OrderEnforcing(_ModelEnv()), max_episode_steps=5)
+    mdp, reward, _ = cg.TabularMDP.from_env(env, gamma=0.5)
+    assert mdp.gamma == 0.5 and reward[0, 0] == 1.0
+    moved, _, _ = cg.TabularMDP.from_env(env, gamma=0.5, initial=[0.0, 1.0])
+    np.testing.assert_array_equal(moved.initial, [0.0, 1.0])
+    with pytest.raises(TypeError, match="must return a TabularModel"):
+        cg.TabularMDP.from_env(_ModelEnv(model=(1, 2, 3)))
+
+
+class _MixedEnv(gym.Env):
+    """State 1 is entered by a terminating step from 0 and an ordinary step from 2."""
+
+    observation_space = gym.spaces.Discrete(3)
+    action_space = gym.spaces.Discrete(2)
+
+    def __init__(self):
+        self.initial_state_distrib = np.array([0.5, 0.0, 0.5])
+        self.P = {
+            0: {0: [(1.0, 1, 1.0, True)], 1: [(1.0, 0, 0.0, False)]},
+            1: {0: [(1.0, 1, 0.0, True)], 1: [(1.0, 1, 0.0, True)]},
+            2: {0: [(1.0, 1, 0.0, False)], 1: [(1.0, 2, 0.0, False)]},
+        }
+
+
+def test_a_state_entered_with_and_without_termination_is_refused():
+    with pytest.raises(ValueError, match=r"state 1 is entered both by terminating transitions"):
+        cg.TabularMDP.from_env(_MixedEnv())
+    # The same entry from a state the start cannot reach is harmless (Taxi's case).
+    env = _MixedEnv()
+    env.initial_state_distrib = np.array([1.0, 0.0, 0.0])
+    mdp, reward, _ = cg.TabularMDP.from_env(env)
+    assert mdp.terminal.tolist() == [False, True, False] and reward[0, 0] == 1.0

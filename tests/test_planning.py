@@ -261,6 +261,31 @@ def test_bad_input(call, exc, fragment):
 
 
 def test_non_convergence_warns():
-    mdp = grid(2, 2, gamma=0.99)
+    mdp = grid(3, 3, gamma=0.99)
+    reward = np.zeros((9, 5))
+    reward[8] = 1.0
     with pytest.warns(cg.ConvergenceWarning, match="did not converge in max_iter=3"):
-        cg.value_iteration(mdp, np.ones((4, 5)), max_iter=3)
+        cg.value_iteration(mdp, reward, max_iter=3)
+    with pytest.warns(cg.ConvergenceWarning, match="did not converge in max_iter=3"):
+        cg.soft_value_iteration(mdp, reward, temperature=0.5, max_iter=3)
+
+
+@pytest.mark.parametrize("tol", [1e-2, 1e-5, 1e-9])
+@pytest.mark.parametrize("terminal", [False, True])
+def test_the_tolerance_is_a_guarantee(tol, terminal):
+    # |V - V*| <= tol * max(1, max|V*|), for hard and soft value iteration, with and
+    # without terminal states (which switch soft VI to the plain contraction bound).
+    mdp = random_mdp(12, 3, seed=3, gamma=0.97, sparse=True)
+    if terminal:
+        P = mdp.dense_transitions().copy()
+        P[[0, 5]] = 0.0
+        P[0, :, 0] = P[5, :, 5] = 1.0
+        mdp = cg.TabularMDP(P, mdp.initial, mdp.gamma, terminal=np.isin(np.arange(12), [0, 5]))
+    reward = np.random.default_rng(3).normal(size=(12, 3)) * 10
+    def soft(m, r, **kw):
+        return cg.soft_value_iteration(m, r, temperature=0.3, **kw)
+
+    for solver in (cg.value_iteration, soft):
+        V_star, _ = solver(mdp, reward, tol=1e-13)
+        V, _ = solver(mdp, reward, tol=tol)
+        assert np.abs(V - V_star).max() <= tol * max(1.0, np.abs(V_star).max())
