@@ -35,7 +35,7 @@ from centroid_gym.plotting import plot_curves
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"
 #: Column headers that hold a ratio, and those that hold its target or verdict.
-RATIO_WORDS = re.compile(r"\bratio\b|speed-up|overhead| / raw|of planned|\bfaster\b")
+RATIO_WORDS = re.compile(r"\bratio\b|speed-up|overhead| / raw|of planned|\bfaster\b|^vs\b")
 CHECK_WORDS = re.compile(r"\btarget\b|\bmet\b|\bwithin\b|\bunder\b|as fast")
 
 

@@ -74,7 +74,9 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def report(runs, raw, names, seeds, n_feasible, seconds, out: Path) -> str:
+def report(
+    runs: list, raw: list[dict], names: list[str], seeds: range, n_feasible: int, seconds: float, out: Path
+) -> str:
     """Write transfer.md, transfer.json and the bar charts for the runs so far."""
     rows = summarize(runs)
     table = markdown_table(rows)
@@ -82,7 +84,7 @@ def report(runs, raw, names, seeds, n_feasible, seconds, out: Path) -> str:
         "# Transfer benchmark",
         "",
         f"{len(seeds)} seeds per scenario; {n_feasible} feasible-set reward draws per seed; "
-        f"{seconds:.0f} s in all (a shared, heavily loaded 2-core machine: times are rough, "
+        f"{seconds:.0f} s in all (a shared 2-core machine: times are rough, "
         "compare them within a row of scenarios only). MaxEnt and PolicyWalk ran with "
         f"{BASELINE_BUDGET}.",
         "",

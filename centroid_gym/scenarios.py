@@ -57,9 +57,13 @@ __all__ = [
     "MethodResult",
     "Scenario",
     "ScenarioRun",
+    "expert_panel_inputs",
     "get_scenario",
     "make_env",
+    "markdown_table",
+    "plot_run",
     "run_scenario",
+    "summarize",
 ]
 
 MODELS = ("opt", "mce", "birl")
