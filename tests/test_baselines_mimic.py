@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import itertools
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -117,6 +118,32 @@ def test_from_demonstrations_approaches_the_exact_answer():
     res = mimic(mdp, demos, gamma=mdp.gamma)
     np.testing.assert_allclose(res.expert_occupancy, d_hat)
     assert res.distance < 0.05
+
+
+def test_terminated_episodes_put_their_tail_on_the_terminal_state():
+    # One episode 0 -a1-> 1 -a0-> terminal 2 after L = 2 steps: the tail g^2 / (1 - g)
+    # sits in state 2, split over its actions.
+    g = 0.5
+    demos = cg.Demonstrations(
+        [0, 1], [1, 0], [0, 2], 3, 2, final_states=[2], terminated=np.array([True])
+    )
+    expected = np.array([[0.0, 1.0], [g, 0.0], [g**2 / (1 - g) / 2] * 2])
+    np.testing.assert_allclose(empirical_occupancy(demos, gamma=g), expected * (1 - g))
+    assert expected.sum() == pytest.approx(1 / (1 - g))
+
+
+def test_recorded_frozenlake_occupancy_matches_the_model():
+    # Episodes that terminate (holes, goal): without the tail the estimate misses the
+    # terminal states.
+    env = gym.make("FrozenLake-v1", is_slippery=True, max_episode_steps=10_000)
+    mdp, reward, _ = cg.TabularMDP.from_env(env, gamma=0.9)
+    pi = cg.plan(mdp, reward)
+    demos = cg.collect(env, pi, n_episodes=3000, seed=0)
+    assert demos.terminated.all()
+    d = cg.occupancy(mdp, pi)
+    d_hat = empirical_occupancy(demos, gamma=mdp.gamma)
+    assert d[mdp.terminal].sum() > 0.05
+    assert np.abs(d_hat.sum(1) - d.sum(1)).sum() < 0.03
 
 
 def test_bad_inputs():

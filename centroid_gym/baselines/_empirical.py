@@ -57,9 +57,12 @@ def empirical_occupancy(demos: Demonstrations, *, gamma: float) -> np.ndarray:
 
     ``d_hat(s, a) = sum_e sum_t gamma^t 1{s_t = s, a_t = a} / sum_e sum_t gamma^t``, the
     estimate of the paper's ``d_{M, pi_E}`` (section ``sec: preliminaries``) from
-    episodes of finite length: time ``t`` counts from each episode's first transition,
-    and the weights are renormalised over what was observed (the state an episode ends
-    in took no action and carries no weight; the tail after a truncation is unknown).
+    episodes of finite length, time ``t`` counting from each episode's first transition.
+    An episode that *terminated* in state ``f`` after ``L`` steps stays in ``f`` forever
+    in the model (the termination convention), so its tail ``gamma^L / (1 - gamma)`` goes
+    to ``f``, spread evenly over the actions (all alike there); with only such episodes
+    the estimate is unbiased. The tail after a truncation is unknown: those episodes
+    weigh what was observed, and the total is renormalised.
 
     Args:
         demos: the demonstrations (at least one transition).
@@ -71,8 +74,13 @@ def empirical_occupancy(demos: Demonstrations, *, gamma: float) -> np.ndarray:
         raise ValueError(f"gamma must be in [0, 1), got {gamma!r}")
     if demos.n_transitions == 0:
         raise ValueError(f"demonstrations must hold at least one transition, got {demos!r}")
+    g = float(gamma)
     S, A = demos.n_states, demos.n_actions
     t = np.arange(demos.n_transitions) - np.repeat(demos.episode_starts[:-1], demos.episode_lengths)
-    weights = float(gamma) ** t.astype(np.float64)
-    d = np.bincount(demos.states * A + demos.actions, weights=weights, minlength=S * A)
-    return (d / d.sum()).reshape(S, A)
+    weights = g ** t.astype(np.float64)
+    d = np.bincount(demos.states * A + demos.actions, weights=weights, minlength=S * A).reshape(S, A)
+    if demos.terminated is not None and demos.final_states is not None and demos.terminated.any():
+        ended = demos.terminated
+        tails = g ** demos.episode_lengths[ended].astype(np.float64) / (1.0 - g)
+        d += (np.bincount(demos.final_states[ended], weights=tails, minlength=S) / A)[:, None]
+    return d / d.sum()
