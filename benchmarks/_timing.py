@@ -4,6 +4,7 @@ Only the standard library at import time (matplotlib is imported when a figure i
 saved), so a benchmark can also run this module under another interpreter.
 
     seconds, result = median_time(lambda: solve(mdp), repeats=5)
+    episodes = step_loop(env, actions)  # the raw stepping a wrapper's overhead is timed on
     run = run_child([sys.executable, __file__, "--child", "big"], timeout=600)
     run.peak_rss_bytes, run.seconds, run.stdout
     write_markdown(RESULTS_DIR / "x.md", "Title", headers, rows, notes=["..."])
@@ -41,6 +42,19 @@ def median_time(fn: Callable[[], T], *, repeats: int = 5) -> tuple[float, T]:
         result = fn()
         times.append(time.perf_counter() - start)
     return statistics.median(times), result
+
+
+def step_loop(env: Any, actions: Sequence[int]) -> int:
+    """Step a Gymnasium ``env`` through ``actions`` from ``reset(seed=0)``, resetting
+    whenever an episode ends; return the number of episodes ended."""
+    env.reset(seed=0)
+    episodes = 0
+    for a in actions:
+        _, _, terminated, truncated, _ = env.step(a)
+        if terminated or truncated:
+            env.reset()
+            episodes += 1
+    return episodes
 
 
 @dataclass(frozen=True)

@@ -58,26 +58,12 @@ MAXENT_STEPS = 200
 MAXENT_COMPARE_LR = 0.005
 
 
-def rollouts(mdp: cg.TabularMDP, policy: np.ndarray, *, n: int, horizon: int, seed: int) -> cg.Demonstrations:
-    """``n`` episodes of ``horizon`` steps of ``policy`` (inverse-CDF sampling, vectorised over episodes)."""
-    rng = np.random.default_rng(seed)
-    P = mdp.dense_transitions()
-    S, A = mdp.n_states, mdp.n_actions
-    s = rng.choice(S, size=n, p=mdp.initial)
-    states, actions = np.zeros((n, horizon), np.int64), np.zeros((n, horizon), np.int64)
-    for t in range(horizon):
-        a = (rng.random(n)[:, None] > np.cumsum(policy[s], axis=1)).sum(axis=1).clip(max=A - 1)
-        states[:, t], actions[:, t] = s, a
-        s = (rng.random(n)[:, None] > np.cumsum(P[s, a], axis=1)).sum(axis=1).clip(max=S - 1)
-    return cg.Demonstrations(states.ravel(), actions.ravel(), np.arange(n + 1) * horizon, S, A)
-
-
 def setting(size: int):
     source, reward, _ = GridWorldEnv(size=size).tabular_model(gamma=GAMMA)
     target = GridWorldEnv(size=size, reversed=True).tabular_model(gamma=GAMMA).mdp
     _, Q = cg.value_iteration(source, reward)
     expert = cg.boltzmann_policy(Q, temperature=BETA)
-    demos = rollouts(source, expert, n=5, horizon=10, seed=size)
+    demos = cg.sample_demonstrations(source, expert, n_episodes=5, horizon=10, seed=size)
     return source, target, demos
 
 
@@ -158,7 +144,9 @@ def maxent_comparison(size: int, *, steps: int, repeats: int) -> tuple[list, dic
     reward = np.zeros((S, 5))
     reward[S - 2] = 1.0  # next to the goal: the expert walks there and ends
     _, Q = cg.value_iteration(mdp, reward)
-    demos = rollouts(mdp, cg.boltzmann_policy(Q, temperature=BETA), n=5, horizon=10, seed=1)
+    expert = cg.boltzmann_policy(Q, temperature=BETA)
+    # Episodes end at the terminal goal (the termination convention): no steps from it.
+    demos = cg.sample_demonstrations(mdp, expert, n_episodes=5, horizon=10, seed=1)
     nxt = GridWorldEnv(size=size).next_state  # (S, A) deterministic successor
     trajectories = [
         Trajectory([(int(s), int(a), int(nxt[s, a])) for s, a in zip(st, ac, strict=True)])

@@ -31,7 +31,7 @@ import gymnasium as gym
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _timing import RESULTS_DIR, format_table, save_figure, write_markdown
+from _timing import RESULTS_DIR, format_table, save_figure, step_loop, write_markdown
 
 import centroid_gym as cg
 
@@ -87,17 +87,6 @@ def estimator_rows(n_transitions: int, repeats: int) -> list[list[str]]:
             ]
         )
     return rows
-
-
-def step_loop(env: gym.Env, actions: list[int]) -> int:
-    env.reset(seed=0)
-    episodes = 0
-    for a in actions:
-        _, _, terminated, truncated, _ = env.step(a)
-        if terminated or truncated:
-            env.reset()
-            episodes += 1
-    return episodes
 
 
 def wrapper_rows(n_steps: int, repeats: int) -> list[list[str]]:

@@ -31,21 +31,9 @@ import gymnasium as gym
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _timing import RESULTS_DIR, format_table, median_time, save_figure, write_markdown
+from _timing import RESULTS_DIR, format_table, median_time, save_figure, step_loop, write_markdown
 
 import centroid_gym as cg
-
-
-def step_loop(env: gym.Env, actions: list[int]) -> int:
-    """Step through ``actions``, resetting whenever an episode ends; return episodes."""
-    env.reset(seed=0)
-    episodes = 0
-    for a in actions:
-        _, _, terminated, truncated, _ = env.step(a)
-        if terminated or truncated:
-            env.reset()
-            episodes += 1
-    return episodes
 
 
 def recorder_overhead(n_steps: int, repeats: int) -> tuple[float, float, float]:

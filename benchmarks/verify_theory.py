@@ -116,8 +116,24 @@ def softmax(x: np.ndarray, temperature: float) -> np.ndarray:
 # -- OPT: the SA-dimensional feasible set ---------------------------------------------
 
 
+class _KeptVolume:
+    """The Monte Carlo volume of a sample's kept ``rewards`` among ``n_drawn`` draws from
+    a box of volume ``box_volume`` (fields of the dataclasses below)."""
+
+    @property
+    def volume(self) -> float:
+        """Monte Carlo estimate of the volume of the kept set (S-dimensional on a flat)."""
+        return self.box_volume * len(self.rewards) / self.n_drawn
+
+    @property
+    def volume_se(self) -> float:
+        """Standard error of :attr:`volume` (binomial)."""
+        p = len(self.rewards) / self.n_drawn
+        return self.box_volume * np.sqrt(p * (1 - p) / self.n_drawn)
+
+
 @dataclass(frozen=True)
-class OptSample:
+class OptSample(_KeptVolume):
     """Rewards kept by :func:`sample_opt_set`, with what is needed to read them."""
 
     rewards: np.ndarray
@@ -128,17 +144,6 @@ class OptSample:
     """Number of rewards drawn from the box."""
     box_volume: float
     """Volume of the box the rewards were drawn from."""
-
-    @property
-    def volume(self) -> float:
-        """Monte Carlo estimate of the volume of the kept set."""
-        return self.box_volume * len(self.rewards) / self.n_drawn
-
-    @property
-    def volume_se(self) -> float:
-        """Standard error of :attr:`volume` (binomial)."""
-        p = len(self.rewards) / self.n_drawn
-        return self.box_volume * np.sqrt(p * (1 - p) / self.n_drawn)
 
 
 def opt_box(
@@ -246,7 +251,7 @@ def opt_centroid_closed_form(support_mask: np.ndarray, expert: np.ndarray, n_act
 
 
 @dataclass(frozen=True)
-class FlatSample:
+class FlatSample(_KeptVolume):
     """Rewards kept by :func:`sample_flat_set`."""
 
     rewards: np.ndarray
@@ -257,17 +262,6 @@ class FlatSample:
     """S-dimensional volume of the box (in orthonormal coordinates of the flat)."""
     policy_error: float
     """Largest ``|pi(a|s) - pi_E(a|s)|`` over all drawn points (the flat is the feasible set)."""
-
-    @property
-    def volume(self) -> float:
-        """Monte Carlo estimate of the S-dimensional volume of the kept set."""
-        return self.box_volume * len(self.rewards) / self.n_drawn
-
-    @property
-    def volume_se(self) -> float:
-        """Standard error of :attr:`volume` (binomial)."""
-        p = len(self.rewards) / self.n_drawn
-        return self.box_volume * np.sqrt(p * (1 - p) / self.n_drawn)
 
 
 def sample_flat_set(

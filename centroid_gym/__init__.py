@@ -51,7 +51,7 @@ from centroid_gym.planning import (
     support,
     value_iteration,
 )
-from centroid_gym.recording import ExpertRecorder, collect
+from centroid_gym.recording import ExpertRecorder, collect, sample_demonstrations
 from centroid_gym.states import state_mapper
 from centroid_gym.wrappers import CentroidReward
 
@@ -92,6 +92,7 @@ __all__ = [
     "policy_transitions",
     "policy_value",
     "sample_bound",
+    "sample_demonstrations",
     "sample_feasible_rewards",
     "sample_hypercube_rewards",
     "sb3_policy_table",

@@ -4,7 +4,8 @@ The paper's estimators start from ``N`` expert trajectories collected in the sou
 environment ``M``. :class:`ExpertRecorder` records the ``(state, action)`` pair of every
 step taken through it, whoever drives the environment; :func:`collect` drives it with a
 tabular policy, a callable or a Stable-Baselines3 model, ``N`` episodes of at most
-``H`` steps, reproducibly from one seed.
+``H`` steps, reproducibly from one seed. :func:`sample_demonstrations` samples the same
+kind of data straight from a :class:`~centroid_gym.TabularMDP`, with no environment.
 
 Termination follows the convention of :mod:`centroid_gym.mdp`: the state an episode
 terminates in takes no action and is not a transition (it is kept as the episode's
@@ -25,9 +26,10 @@ from gymnasium.error import ResetNeeded
 
 from centroid_gym._checks import check_int, check_policy, describe
 from centroid_gym.data import Demonstrations, _check_json, _library_version
+from centroid_gym.mdp import TabularMDP
 from centroid_gym.states import StateFn, state_mapper
 
-__all__ = ["ExpertRecorder", "collect"]
+__all__ = ["ExpertRecorder", "collect", "sample_demonstrations"]
 
 #: Uniform draws are made this many at a time (one numpy call per batch, not per step).
 _UNIFORM_BATCH = 8192
@@ -390,3 +392,98 @@ def _sampler(pi: np.ndarray) -> tuple[list[int], list[list[float]]]:
     cum[np.arange(A)[None, :] >= last[:, None]] = 1.0
     return det.tolist(), cum.tolist()
 
+
+
+# -- sampling from the model -------------------------------------------------------------
+def sample_demonstrations(
+    mdp: TabularMDP, policy: Any, *, n_episodes: int, horizon: int, seed: int = 0
+) -> Demonstrations:
+    """``n_episodes`` episodes of ``policy`` sampled from the model ``mdp`` itself.
+
+    The paper's ``N`` trajectories of at most ``H`` steps, drawn without an environment:
+    start states from ``mdp.initial``, actions from ``policy``, next states from ``P``,
+    all episodes in lockstep (one vectorised draw per time step). Both draws are inverse
+    CDF on uniforms; actions and next states of probability zero are never drawn. Sparse
+    and dense transitions are sampled alike, from the CSR rows of ``P``.
+
+    Termination follows :mod:`centroid_gym.mdp`: an episode whose state becomes terminal
+    (``mdp.terminal``) ends there, that state its ``final_states`` entry and
+    ``terminated`` True (a terminal start state gives an empty episode). Episodes still
+    running after ``horizon`` steps end truncated at the state reached.
+
+    Args:
+        mdp: the model ``M`` to sample from.
+        policy: ``(S, A)`` action probabilities per state.
+        n_episodes: the number of episodes ``N``, >= 1.
+        horizon: the maximum number of steps per episode ``H``, >= 1.
+        seed: seed of ``numpy.random.default_rng``; same seed, same bytes.
+
+    Returns:
+        :class:`~centroid_gym.Demonstrations` with ``final_states`` and ``terminated``,
+        and metadata ``sampler``, ``seed``, ``horizon``, ``n_episodes``,
+        ``library_version``.
+
+    Raises:
+        TypeError, ValueError: naming the argument, on an ``mdp`` that is not a
+            :class:`~centroid_gym.TabularMDP`, a policy of the wrong shape or whose rows
+            are not distributions, or a bad ``n_episodes``, ``horizon`` or ``seed``.
+    """
+    if not isinstance(mdp, TabularMDP):
+        raise TypeError(f"mdp must be a centroid_gym.TabularMDP, got {describe(mdp)}")
+    S, A = mdp.n_states, mdp.n_actions
+    pi = check_policy(policy, S, A)
+    n = check_int(n_episodes, name="n_episodes", minimum=1)
+    H = check_int(horizon, name="horizon", minimum=1)
+    seed = check_int(seed, name="seed", minimum=0)
+    rng = np.random.default_rng(seed)
+
+    # Action CDFs, 1.0 from each row's last positive action on: a uniform in [0, 1)
+    # then never lands past it on rounding, and "cdf <= u" skips zero-probability actions.
+    cum_pi = np.cumsum(pi, axis=1)
+    last = A - 1 - np.argmax(pi[:, ::-1] > 0, axis=1)
+    cum_pi[np.arange(A)[None, :] >= last[:, None]] = 1.0
+    # Next states: one running sum over all of P.data; row r's CDF is the slice
+    # indptr[r]:indptr[r+1] of it, offset by the sum before the row.
+    P = mdp.sparse_transitions()
+    indptr, indices = P.indptr.astype(np.int64), P.indices.astype(np.int64)
+    cum_p = np.cumsum(P.data)
+    before = np.concatenate(([0.0], cum_p))[indptr]  # (S*A + 1,): running sum before each row
+    terminal = mdp.terminal
+
+    states = np.zeros((n, H), dtype=np.int64)
+    actions = np.zeros((n, H), dtype=np.int64)
+    lengths = np.zeros(n, dtype=np.int64)
+    s = rng.choice(S, size=n, p=mdp.initial)
+    running = np.flatnonzero(~terminal[s])  # episodes still going, in order
+    for t in range(H):
+        if running.size == 0:
+            break
+        here = s[running]
+        u = rng.random(running.size)
+        a = (cum_pi[here] <= u[:, None]).sum(axis=1)
+        states[running, t], actions[running, t] = here, a
+        lengths[running] = t + 1
+        row = here * A + a
+        lo, hi = before[row], before[row + 1]
+        k = np.searchsorted(cum_p, lo + rng.random(running.size) * (hi - lo), side="right")
+        nxt = indices[np.clip(k, indptr[row], indptr[row + 1] - 1)]
+        s[running] = nxt
+        running = running[~terminal[nxt]]
+
+    kept = np.arange(H)[None, :] < lengths[:, None]  # row-major: episode by episode
+    return Demonstrations(
+        states=states[kept],
+        actions=actions[kept],
+        episode_starts=np.concatenate(([0], np.cumsum(lengths))),
+        n_states=S,
+        n_actions=A,
+        metadata={
+            "sampler": "sample_demonstrations",
+            "seed": seed,
+            "horizon": H,
+            "n_episodes": n,
+            "library_version": _library_version(),
+        },
+        final_states=s,
+        terminated=terminal[s],
+    )

@@ -5,20 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _mdps import grid
 
 import centroid_gym as cg
 from centroid_gym.baselines import best_case
-
-
-def grid(rows: int, cols: int, *, gamma: float = 0.9, start: int = 0, reverse: bool = False) -> cg.TabularMDP:
-    S = rows * cols
-    r, c = np.divmod(np.arange(S), cols)
-    moves = np.array([(0, -1), (0, 1), (-1, 0), (1, 0), (0, 0)]) * (-1 if reverse else 1)
-    nr = np.clip(r[:, None] + moves[:, 0], 0, rows - 1)
-    nc = np.clip(c[:, None] + moves[:, 1], 0, cols - 1)
-    P = np.zeros((S, 5, S))
-    P[np.arange(S)[:, None], np.arange(5), nr * cols + nc] = 1.0
-    return cg.TabularMDP(P, np.eye(S)[start], gamma)
 
 
 def test_opt_reward_is_feasible_and_planned_in_the_target():

@@ -5,26 +5,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _mdps import grid
 
 import centroid_gym as cg
 from centroid_gym.baselines import maxent_irl
 from centroid_gym.baselines.maxent import _SoftSolver
 
 
-def grid(rows: int, cols: int, *, gamma: float = 0.9, slip: float = 0.1) -> cg.TabularMDP:
-    S = rows * cols
-    r, c = np.divmod(np.arange(S), cols)
-    moves = np.array([(0, -1), (0, 1), (-1, 0), (1, 0), (0, 0)])
-    nr = np.clip(r[:, None] + moves[:, 0], 0, rows - 1)
-    nc = np.clip(c[:, None] + moves[:, 1], 0, cols - 1)
-    P = np.zeros((S, 5, S))
-    P[np.arange(S)[:, None], np.arange(5), nr * cols + nc] = 1.0 - slip
-    P += slip / S
-    return cg.TabularMDP(P, np.full(S, 1.0 / S), gamma)
-
-
 def test_same_mdp_matches_the_expert_occupancy():
-    mdp = grid(3, 3, gamma=0.8)
+    mdp = grid(3, 3, gamma=0.8, start=None, slip=0.1)
     r_E = np.random.default_rng(0).uniform(-1, 1, (9, 5))
     _, Q = cg.soft_value_iteration(mdp, r_E, temperature=1.0)
     pi_E = cg.boltzmann_policy(Q, temperature=1.0)
@@ -38,7 +27,7 @@ def test_same_mdp_matches_the_expert_occupancy():
 
 
 def test_warm_started_solver_agrees_with_soft_value_iteration():
-    mdp = grid(3, 4, gamma=0.9)
+    mdp = grid(3, 4, gamma=0.9, start=None, slip=0.1)
     rng = np.random.default_rng(1)
     solver = _SoftSolver(mdp, 0.5, tol=1e-12)
     r = rng.uniform(-1, 1, (12, 5))
@@ -65,7 +54,7 @@ def test_terminal_states_and_demonstrations():
 
 
 def test_nonconvergence_warns():
-    mdp = grid(2, 2)
+    mdp = grid(2, 2, start=None, slip=0.1)
     d_E = cg.occupancy(mdp, np.eye(5)[[0, 1, 2, 3]])
     with pytest.warns(cg.ConvergenceWarning, match="maxent_irl stopped at n_iter=2"):
         res = maxent_irl(mdp, d_E, n_iter=2)
@@ -73,7 +62,7 @@ def test_nonconvergence_warns():
 
 
 def test_bad_inputs():
-    mdp = grid(2, 2)
+    mdp = grid(2, 2, start=None, slip=0.1)
     d_E = np.full((4, 5), 1 / 20)
     with pytest.raises(ValueError, match="learning_rate must be a finite number > 0"):
         maxent_irl(mdp, d_E, learning_rate=0.0)

@@ -8,37 +8,10 @@ import itertools
 import gymnasium as gym
 import numpy as np
 import pytest
+from _mdps import grid
 
 import centroid_gym as cg
 from centroid_gym.baselines import empirical_occupancy, mimic
-
-
-def grid(rows: int, cols: int, *, gamma: float = 0.9, start: int = 0, n_actions: int = 5,
-         reverse: bool = False) -> cg.TabularMDP:
-    """Deterministic grid, actions left/right/up/down(/stay), walls; ``reverse`` flips arrows."""
-    S = rows * cols
-    r, c = np.divmod(np.arange(S), cols)
-    moves = np.array([(0, -1), (0, 1), (-1, 0), (1, 0), (0, 0)])[:n_actions]
-    if reverse:
-        moves = moves * np.array([[-1]])
-    nr = np.clip(r[:, None] + moves[:, 0], 0, rows - 1)
-    nc = np.clip(c[:, None] + moves[:, 1], 0, cols - 1)
-    P = np.zeros((S, n_actions, S))
-    P[np.arange(S)[:, None], np.arange(n_actions), nr * cols + nc] = 1.0
-    return cg.TabularMDP(P, np.eye(S)[start], gamma)
-
-
-def rollouts(mdp: cg.TabularMDP, policy: np.ndarray, *, n: int, horizon: int, seed: int) -> cg.Demonstrations:
-    rng = np.random.default_rng(seed)
-    P = mdp.dense_transitions()
-    S, A = mdp.n_states, mdp.n_actions
-    s = rng.choice(S, size=n, p=mdp.initial)
-    states, actions = np.zeros((n, horizon), np.int64), np.zeros((n, horizon), np.int64)
-    for t in range(horizon):
-        a = (rng.random(n)[:, None] > np.cumsum(policy[s], axis=1)).sum(axis=1).clip(max=A - 1)
-        states[:, t], actions[:, t] = s, a
-        s = (rng.random(n)[:, None] > np.cumsum(P[s, a], axis=1)).sum(axis=1).clip(max=S - 1)
-    return cg.Demonstrations(states.ravel(), actions.ravel(), np.arange(n + 1) * horizon, S, A)
 
 
 def boltzmann_expert(mdp: cg.TabularMDP, seed: int) -> np.ndarray:
@@ -112,7 +85,7 @@ def test_empirical_occupancy_hand_computed():
 def test_from_demonstrations_approaches_the_exact_answer():
     mdp = grid(3, 3)
     pi = boltzmann_expert(mdp, seed=2)
-    demos = rollouts(mdp, pi, n=3000, horizon=60, seed=3)
+    demos = cg.sample_demonstrations(mdp, pi, n_episodes=3000, horizon=60, seed=3)
     d_hat = empirical_occupancy(demos, gamma=mdp.gamma)
     assert np.abs(d_hat - cg.occupancy(mdp, pi)).sum() < 0.05
     res = mimic(mdp, demos, gamma=mdp.gamma)

@@ -7,22 +7,11 @@ import math
 
 import numpy as np
 import pytest
+from _mdps import grid
 
 import centroid_gym as cg
 from centroid_gym.baselines import policy_walk
 from centroid_gym.baselines.policy_walk import _Chain, geyer_ess
-
-
-def grid(rows: int, cols: int, *, gamma: float = 0.9, slip: float = 0.0) -> cg.TabularMDP:
-    S = rows * cols
-    r, c = np.divmod(np.arange(S), cols)
-    moves = np.array([(0, -1), (0, 1), (-1, 0), (1, 0), (0, 0)])
-    nr = np.clip(r[:, None] + moves[:, 0], 0, rows - 1)
-    nc = np.clip(c[:, None] + moves[:, 1], 0, cols - 1)
-    P = np.zeros((S, 5, S))
-    P[np.arange(S)[:, None], np.arange(5), nr * cols + nc] = 1.0 - slip
-    P += slip / S
-    return cg.TabularMDP(P, np.eye(S)[0], gamma)
 
 
 def test_one_state_posterior_mean_matches_numerical_integration():

@@ -5,21 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _mdps import grid
 
 import centroid_gym as cg
 from centroid_gym.feasible import default_bounds, sample_feasible_rewards, sample_hypercube_rewards
-
-
-def grid(rows: int, cols: int, *, gamma: float = 0.9, start: int = 0) -> cg.TabularMDP:
-    """Deterministic grid, actions left/right/up/down/stay, walls at the border."""
-    S = rows * cols
-    r, c = np.divmod(np.arange(S), cols)
-    moves = np.array([(0, -1), (0, 1), (-1, 0), (1, 0), (0, 0)])
-    nr = np.clip(r[:, None] + moves[:, 0], 0, rows - 1)
-    nc = np.clip(c[:, None] + moves[:, 1], 0, cols - 1)
-    P = np.zeros((S, 5, S))
-    P[np.arange(S)[:, None], np.arange(5), nr * cols + nc] = 1.0
-    return cg.TabularMDP(P, np.eye(S)[start], gamma)
 
 
 def goal_expert(mdp: cg.TabularMDP, goal: int) -> np.ndarray:

@@ -7,6 +7,7 @@ import itertools
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from _mdps import grid
 
 import centroid_gym as cg
 
@@ -19,21 +20,6 @@ def random_mdp(S: int, A: int, *, seed: int, gamma: float = 0.9, sparse: bool = 
     mu /= mu.sum()
     T = sp.csr_array(P.reshape(S * A, S)) if sparse else P
     return cg.TabularMDP(T, mu, gamma)
-
-
-def grid(rows: int, cols: int, *, gamma: float = 0.9, start: int = 0) -> cg.TabularMDP:
-    """Deterministic grid, actions left/right/up/down/stay, walls at the border."""
-    S = rows * cols
-    P = np.zeros((S, 5, S))
-    moves = [(0, -1), (0, 1), (-1, 0), (1, 0), (0, 0)]
-    for s in range(S):
-        r, c = divmod(s, cols)
-        for a, (dr, dc) in enumerate(moves):
-            nr, nc = r + dr, c + dc
-            if not (0 <= nr < rows and 0 <= nc < cols):
-                nr, nc = r, c
-            P[s, a, nr * cols + nc] = 1.0
-    return cg.TabularMDP(P, np.eye(S)[start], gamma)
 
 
 def all_deterministic_values(mdp: cg.TabularMDP, reward: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

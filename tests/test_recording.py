@@ -8,6 +8,7 @@ from typing import ClassVar
 import gymnasium as gym
 import numpy as np
 import pytest
+import scipy.sparse as sp
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 from gymnasium.utils.env_checker import check_env
@@ -327,3 +328,113 @@ def test_collect_bad_input_names_the_argument() -> None:
         cg.collect(gym.make("CartPole-v1"), lambda obs: 0, n_episodes=1)
     with pytest.raises(TypeError, match="metadata"):
         cg.collect(env, pi, n_episodes=1, metadata={"x": {1, 2}})
+
+
+# -- sample_demonstrations -----------------------------------------------------------------
+def small_stochastic_mdp(*, sparse: bool = False) -> tuple[cg.TabularMDP, np.ndarray]:
+    """4 states, 3 actions, random transitions with some zeros; a policy with a zero."""
+    rng = np.random.default_rng(11)
+    S, A = 4, 3
+    P = rng.dirichlet(np.ones(S), size=(S, A))
+    P[P < 0.1] = 0.0
+    P /= P.sum(axis=2, keepdims=True)
+    transitions = sp.csr_array(P.reshape(S * A, S)) if sparse else P
+    pi = rng.dirichlet(np.ones(A), size=S)
+    pi[0] = [0.7, 0.0, 0.3]
+    return cg.TabularMDP(transitions, [0.1, 0.2, 0.3, 0.4], 0.9), pi
+
+
+def next_states(demos: cg.Demonstrations) -> np.ndarray:
+    """``(T,)`` the state after each transition: the next one of its episode, else the final state."""
+    nxt = np.roll(demos.states, -1)
+    ends = demos.episode_starts[1:][np.diff(demos.episode_starts) > 0] - 1
+    nxt[ends] = demos.final_states[np.diff(demos.episode_starts) > 0]
+    return nxt
+
+
+def test_sample_demonstrations_same_seed_same_bytes() -> None:
+    mdp, pi = small_stochastic_mdp()
+    sparse, _ = small_stochastic_mdp(sparse=True)
+    a = cg.sample_demonstrations(mdp, pi, n_episodes=50, horizon=20, seed=4)
+    b = cg.sample_demonstrations(mdp, pi, n_episodes=50, horizon=20, seed=4)
+    c = cg.sample_demonstrations(sparse, pi, n_episodes=50, horizon=20, seed=4)
+    d = cg.sample_demonstrations(mdp, pi, n_episodes=50, horizon=20, seed=5)
+    for field in ("states", "actions", "episode_starts", "final_states", "terminated"):
+        assert getattr(a, field).tobytes() == getattr(b, field).tobytes()
+        assert getattr(a, field).tobytes() == getattr(c, field).tobytes()  # dense and CSR alike
+    assert a.states.tobytes() != d.states.tobytes()
+    assert a.metadata["seed"] == 4 and a.metadata["horizon"] == 20 and a.metadata["n_episodes"] == 50
+
+
+@pytest.mark.parametrize("sparse", [False, True])
+def test_sample_demonstrations_frequencies_converge_to_the_model(sparse: bool) -> None:
+    mdp, pi = small_stochastic_mdp(sparse=sparse)
+    S, A = mdp.n_states, mdp.n_actions
+    demos = cg.sample_demonstrations(mdp, pi, n_episodes=4000, horizon=10, seed=0)
+    assert len(demos) == 4000 and demos.states.size == 40_000 and not demos.terminated.any()
+    # Five binomial standard deviations at worst (p = 1/2), per state or state-action.
+    starts = np.bincount(demos.states[demos.episode_starts[:-1]], minlength=S) / 4000
+    assert np.abs(starts - mdp.initial).max() < 5 * np.sqrt(0.25 / 4000)
+    counts = np.zeros((S, A))
+    np.add.at(counts, (demos.states, demos.actions), 1)
+    n_s = counts.sum(axis=1, keepdims=True)
+    assert np.all(np.abs(counts / n_s - pi) < 5 * np.sqrt(0.25 / n_s))
+    assert counts[0, 1] == 0  # probability zero: never drawn
+    moves = np.zeros((S * A, S))
+    np.add.at(moves, (demos.states * A + demos.actions, next_states(demos)), 1)
+    n_sa = moves.sum(axis=1, keepdims=True)
+    seen = n_sa[:, 0] > 0
+    P = mdp.dense_transitions().reshape(S * A, S)
+    assert seen.sum() == S * A - 1  # every pair but (0, 1)
+    assert np.all(np.abs(moves[seen] / n_sa[seen] - P[seen]) < 5 * np.sqrt(0.25 / n_sa[seen]))
+    assert np.all(moves[P == 0] == 0)
+
+
+def test_sample_demonstrations_terminal_states_end_episodes() -> None:
+    # Chain 0 -> 1 -> 2 -> 3 under action 1 ("right"), action 0 stays; 3 is terminal.
+    S = 4
+    P = np.zeros((S, 2, S))
+    P[np.arange(S), 0, np.arange(S)] = 1.0
+    P[np.arange(S), 1, np.minimum(np.arange(S) + 1, S - 1)] = 1.0
+    terminal = np.arange(S) == S - 1
+    right = np.tile([0.0, 1.0], (S, 1))
+    mdp = cg.TabularMDP(P, np.eye(S)[0], 0.9, terminal=terminal)
+    ended = cg.sample_demonstrations(mdp, right, n_episodes=3, horizon=10)
+    np.testing.assert_array_equal(ended.episode_starts, [0, 3, 6, 9])
+    np.testing.assert_array_equal(ended.states, [0, 1, 2] * 3)
+    np.testing.assert_array_equal(ended.final_states, [3, 3, 3])
+    np.testing.assert_array_equal(ended.terminated, [True, True, True])
+    cut = cg.sample_demonstrations(mdp, right, n_episodes=2, horizon=2)
+    np.testing.assert_array_equal(cut.states, [0, 1, 0, 1])
+    np.testing.assert_array_equal(cut.final_states, [2, 2])
+    np.testing.assert_array_equal(cut.terminated, [False, False])
+    # Ending on the last step allowed is still termination; a terminal start is an empty episode.
+    exact = cg.sample_demonstrations(mdp, right, n_episodes=1, horizon=3)
+    assert exact.states.size == 3 and exact.terminated.tolist() == [True]
+    empty = cg.sample_demonstrations(mdp.with_initial(S - 1), right, n_episodes=2, horizon=5)
+    np.testing.assert_array_equal(empty.episode_starts, [0, 0, 0])
+    np.testing.assert_array_equal(empty.final_states, [3, 3])
+    assert empty.terminated.all()
+    # Stochastic: random stops; no terminal state is ever a transition's state.
+    half = np.full((S, 2), 0.5)
+    mixed = cg.sample_demonstrations(mdp, half, n_episodes=300, horizon=6, seed=2)
+    lengths = np.diff(mixed.episode_starts)
+    assert not terminal[mixed.states].any()
+    np.testing.assert_array_equal(mixed.terminated, terminal[mixed.final_states])
+    assert np.all(lengths[~mixed.terminated] == 6) and mixed.terminated.any() and not mixed.terminated.all()
+
+
+def test_sample_demonstrations_bad_input_names_the_argument() -> None:
+    mdp, pi = small_stochastic_mdp()
+    with pytest.raises(TypeError, match="mdp"):
+        cg.sample_demonstrations(mdp.dense_transitions(), pi, n_episodes=2, horizon=3)
+    with pytest.raises(ValueError, match="policy"):
+        cg.sample_demonstrations(mdp, pi[:, :2], n_episodes=2, horizon=3)
+    with pytest.raises(ValueError, match="policy"):
+        cg.sample_demonstrations(mdp, pi * 2, n_episodes=2, horizon=3)
+    with pytest.raises(ValueError, match="n_episodes"):
+        cg.sample_demonstrations(mdp, pi, n_episodes=0, horizon=3)
+    with pytest.raises(ValueError, match="horizon"):
+        cg.sample_demonstrations(mdp, pi, n_episodes=2, horizon=0)
+    with pytest.raises(TypeError, match="seed"):
+        cg.sample_demonstrations(mdp, pi, n_episodes=2, horizon=3, seed=1.5)

@@ -2,7 +2,8 @@
 ``N(s, a)``, the empirical policy and the empirical discounted occupancy.
 
 Shared by MIMIC, MaxEnt IRL, PolicyWalk, BC transfer and the best-case baseline, so
-every baseline sees the same numbers from the same dataset.
+every baseline sees the same numbers from the same dataset, and checks its inputs the
+same way.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from centroid_gym._checks import describe
 from centroid_gym.data import Demonstrations
 from centroid_gym.mdp import TabularMDP
 
-__all__ = ["check_demonstrations", "counts", "empirical_occupancy", "empirical_policy"]
+__all__ = ["check_demonstrations", "check_source_target", "counts", "empirical_occupancy", "empirical_policy"]
 
 
 def check_demonstrations(demos: Any, mdp: TabularMDP, *, name: str = "demonstrations") -> Demonstrations:
@@ -30,6 +31,18 @@ def check_demonstrations(demos: Any, mdp: TabularMDP, *, name: str = "demonstrat
     if demos.n_transitions == 0:
         raise ValueError(f"{name} must hold at least one transition, got {demos!r}")
     return demos
+
+
+def check_source_target(source: Any, target: Any) -> None:
+    """Check that ``source`` and ``target`` are :class:`TabularMDP` with the same ``(S, A)``."""
+    for name, mdp in (("source", source), ("target", target)):
+        if not isinstance(mdp, TabularMDP):
+            raise TypeError(f"{name} must be a TabularMDP, got {describe(mdp)}")
+    S, A = source.n_states, source.n_actions
+    if (target.n_states, target.n_actions) != (S, A):
+        raise ValueError(
+            f"source and target disagree: (S, A) = ({S}, {A}) vs ({target.n_states}, {target.n_actions})"
+        )
 
 
 def counts(demos: Demonstrations) -> np.ndarray:

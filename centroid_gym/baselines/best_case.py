@@ -17,8 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from centroid_gym._checks import check_choice, check_policy, check_positive, describe
-from centroid_gym.baselines._empirical import check_demonstrations, empirical_policy
+from centroid_gym._checks import check_choice, check_policy, check_positive
+from centroid_gym.baselines._empirical import check_demonstrations, check_source_target, empirical_policy
 from centroid_gym.data import Demonstrations
 from centroid_gym.feasible import MODELS, sample_feasible_rewards
 from centroid_gym.mdp import TabularMDP
@@ -76,14 +76,8 @@ def best_case(
             and :func:`~centroid_gym.plan` (an infeasible budget among them).
     """
     model = check_choice(model, MODELS, name="model")
-    for name, m in (("source", source), ("target", target)):
-        if not isinstance(m, TabularMDP):
-            raise TypeError(f"{name} must be a TabularMDP, got {describe(m)}")
+    check_source_target(source, target)
     S, A = source.n_states, source.n_actions
-    if (target.n_states, target.n_actions) != (S, A):
-        raise ValueError(
-            f"source and target disagree: (S, A) = ({S}, {A}) vs ({target.n_states}, {target.n_actions})"
-        )
     if isinstance(expert, Demonstrations):
         pi, on = empirical_policy(check_demonstrations(expert, source, name="expert"))
         if model != "opt":

@@ -31,9 +31,8 @@ from centroid_gym._checks import (
     check_positive,
     check_probability_rows,
     check_reward,
-    describe,
 )
-from centroid_gym.baselines._empirical import check_demonstrations, empirical_occupancy
+from centroid_gym.baselines._empirical import check_demonstrations, check_source_target, empirical_occupancy
 from centroid_gym.data import Demonstrations
 from centroid_gym.mdp import TabularMDP
 from centroid_gym.planning import (
@@ -170,16 +169,9 @@ def maxent_irl(
         :class:`MaxEntResult`. A :class:`~centroid_gym.ConvergenceWarning` is raised
         when the gap is still above ``tol`` after ``n_iter`` steps.
     """
-    if not isinstance(source, TabularMDP):
-        raise TypeError(f"source must be a TabularMDP, got {describe(source)}")
     target = source if target is None else target
-    if not isinstance(target, TabularMDP):
-        raise TypeError(f"target must be a TabularMDP, got {describe(target)}")
+    check_source_target(source, target)
     S, A = source.n_states, source.n_actions
-    if (target.n_states, target.n_actions) != (S, A):
-        raise ValueError(
-            f"source and target disagree: (S, A) = ({S}, {A}) vs ({target.n_states}, {target.n_actions})"
-        )
     lam = check_positive(temperature, name="temperature")
     lr = check_positive(learning_rate, name="learning_rate")
     n_iter = check_int(n_iter, name="n_iter", minimum=1)

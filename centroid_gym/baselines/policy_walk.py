@@ -29,8 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from centroid_gym._checks import as_float_array, check_int, check_positive, describe
-from centroid_gym.baselines._empirical import check_demonstrations, counts
+from centroid_gym._checks import as_float_array, check_int, check_positive
+from centroid_gym.baselines._empirical import check_demonstrations, check_source_target, counts
 from centroid_gym.data import Demonstrations
 from centroid_gym.feasible import _check_rng
 from centroid_gym.mdp import TabularMDP
@@ -261,16 +261,9 @@ def policy_walk(
             zero samples, a non-positive step size or temperature, or an MDP above
             ``MAX_STATES`` states.
     """
-    if not isinstance(source, TabularMDP):
-        raise TypeError(f"source must be a TabularMDP, got {describe(source)}")
     target = source if target is None else target
-    if not isinstance(target, TabularMDP):
-        raise TypeError(f"target must be a TabularMDP, got {describe(target)}")
+    check_source_target(source, target)
     S, A = source.n_states, source.n_actions
-    if (target.n_states, target.n_actions) != (S, A):
-        raise ValueError(
-            f"source and target disagree: (S, A) = ({S}, {A}) vs ({target.n_states}, {target.n_actions})"
-        )
     if S > MAX_STATES:
         raise ValueError(f"policy_walk stores a dense (S, S) matrix: S must be <= {MAX_STATES}, got {S}")
     N = _check_counts(expert, source)
