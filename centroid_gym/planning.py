@@ -290,9 +290,14 @@ def occupancy(mdp: TabularMDP, policy: Any, *, tol: float = 1e-12, max_iter: int
     """The normalised occupancy ``d(s, a) = (1 - gamma) sum_t gamma^t P(s_t = s, a_t = a)``.
 
     Solves ``(I - gamma P_pi^T) d_s = (1 - gamma) mu0`` and returns
-    ``d(s, a) = d_s(s) pi(a|s)``, an ``(S, A)`` array summing to 1.
+    ``d(s, a) = d_s(s) pi(a|s)``, an ``(S, A)`` array summing to 1. On terminal states
+    no action is taken, so their mass is split evenly over the actions whatever
+    ``policy`` says there: two policies that differ only on terminal states have the
+    same occupancy (and the empirical occupancy of recorded episodes agrees with it).
     """
     pi = check_policy(policy, mdp.n_states, mdp.n_actions)
+    if mdp.terminal.any():
+        pi = np.where(mdp.terminal[:, None], 1.0 / mdp.n_actions, pi)
     M = policy_transitions(mdp, pi).T
     M = M.tocsr() if sp.issparse(M) else M
     d_s = _solve(mdp, M, (1.0 - mdp.gamma) * np.asarray(mdp.initial), tol, max_iter, transposed=True)

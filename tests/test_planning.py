@@ -170,6 +170,14 @@ def test_terminal_states_earn_nothing():
     np.testing.assert_allclose(Vs, [1.0, 0.0], atol=1e-9)
 
 
+def test_occupancy_splits_terminal_mass_evenly():
+    P = np.array([[[0.0, 1.0], [1.0, 0.0]], [[0.0, 1.0], [0.0, 1.0]]])
+    mdp = cg.TabularMDP(P, np.eye(2)[0], 0.5, terminal=np.array([False, True]))
+    d = cg.occupancy(mdp, np.array([[1.0, 0.0], [1.0, 0.0]]))
+    np.testing.assert_allclose(d, [[0.5, 0.0], [0.25, 0.25]])
+    np.testing.assert_array_equal(d, cg.occupancy(mdp, np.array([[1.0, 0.0], [0.0, 1.0]])))
+
+
 def test_plan_with_a_loose_budget_equals_value_iteration():
     mdp = grid(3, 3)
     reward = np.zeros((9, 5))
