@@ -12,15 +12,17 @@ How the comparison is made fair:
   probabilities, ``gamma = 0.95``, reward ``U[0, 1]`` on ``(s, a)``, the same arrays for
   every solver (the parent builds them once and hands them to the peers' child
   processes through a file).
-* Stopping tolerances are matched on the per-sweep change: ``value_iteration(tol=1e-8)``
-  stops when ``max|V_new - V| <= tol (1 - gamma) / gamma * max(1, max|V|)`` (which proves
-  ``|V - V*| <= tol * max(1, max|V|)``). bettermdptools stops when
-  ``max|V_new - V| < theta``: it gets ``theta`` equal to that same number (the identical
-  rule). mdptoolbox stops when the *span* ``max - min`` of ``V_new - V`` falls below
-  ``epsilon (1 - gamma) / gamma``: it gets ``epsilon = tol * max(1, max|V*|)``, so its
-  threshold is the same number, on its own (weaker) seminorm. The table reports the
-  sweeps each took, each solver's actual error ``max|V - V*|`` against a reference
-  solved to ``tol = 1e-12``, and whether the greedy policies agree state by state.
+* Every solver is asked for the same guarantee, ``|V - V*| <= tol * max(1, max|V*|)``
+  with ``tol = 1e-8``, each through its own stopping rule. ``value_iteration`` stops on
+  MacQueen's bounds (``gamma / (1 - gamma) * span(V_new - V) / 2`` below that number,
+  returning the midpoint of the bounds). bettermdptools stops when
+  ``max|V_new - V| < theta`` and gets ``theta = tol (1 - gamma) / gamma * max(1, max|V*|)``,
+  the sup-norm rule with the same guarantee (it takes about ten times more sweeps).
+  mdptoolbox stops when the span of ``V_new - V`` falls below ``epsilon (1 - gamma) /
+  gamma`` and gets ``epsilon = tol * max(1, max|V*|)``, but returns ``V`` without the
+  midpoint shift, so its ``V`` is off by a constant (its greedy policy is not). The table
+  reports the sweeps each took, each solver's actual error ``max|V - V*|`` against a
+  reference solved to ``tol = 1e-12``, and whether the greedy policies agree state by state.
 * mdptoolbox-hiive's ``ValueIteration(..., skip_check=True)`` computes Puterman's bound
   on the number of iterations in its constructor (a loop over states that extracts one
   column per action); that is part of what calling it costs, so its time is given split
@@ -154,9 +156,26 @@ def solve_ours(arrays: dict[str, np.ndarray], *, repeats: int) -> dict[str, Any]
     }
 
 
-def sweeps_of(arrays: dict[str, np.ndarray], threshold: float) -> int:
-    """Sweeps plain value iteration from zero takes to change ``V`` by at most
-    ``threshold`` in sup-norm (counts ours: the same rule ``value_iteration`` applies)."""
+def sweeps_of(arrays: dict[str, np.ndarray], tol: float) -> int:
+    """Sweeps value iteration from zero takes under the rule ``value_iteration(tol=tol)``
+    applies (MacQueen's bounds: stop when ``gamma / (1 - gamma) * span(V_new - V) / 2 <=
+    tol * max(1, max|V|)``); the function itself does not report its sweeps."""
+    mdp = build_mdp(arrays)
+    r = arrays["reward"]
+    k = GAMMA / (1 - GAMMA)
+    V = np.zeros(mdp.n_states)
+    for sweep in range(1, 100_000):
+        V_new = (r + GAMMA * mdp.expected_next(V)).max(axis=1)
+        diff = V_new - V
+        V = V_new
+        if k * (diff.max() - diff.min()) / 2 <= tol * max(1.0, np.abs(V).max()):
+            return sweep
+    raise RuntimeError("value iteration did not converge")
+
+
+def plain_sweeps(arrays: dict[str, np.ndarray], threshold: float) -> int:
+    """Sweeps plain value iteration takes to change ``V`` by at most ``threshold`` in
+    sup-norm: the rule bettermdptools applies, used to size its iteration budget."""
     mdp = build_mdp(arrays)
     r = arrays["reward"]
     V = np.zeros(mdp.n_states)
@@ -350,7 +369,7 @@ def vs_toolbox(sizes: list[int], formats: dict[int, list[str]], *, repeats: int,
     for S in sizes:
         arrays = random_sparse_mdp(S, seed=SEED)
         ours = solve_ours(arrays, repeats=repeats)
-        sweeps = sweeps_of(arrays, TOL * (1 - GAMMA) / GAMMA)
+        sweeps = sweeps_of(arrays, TOL)
         ours_total = ours["build_s"] + ours["vi_s"]
         rows.append(
             [
@@ -443,7 +462,7 @@ def vs_bettermdptools(size: int, *, repeats: int, timeout: float):
     ]
     arrays = random_sparse_mdp(size, seed=SEED)
     ours = solve_ours(arrays, repeats=repeats)
-    sweeps = sweeps_of(arrays, TOL * (1 - GAMMA) / GAMMA)
+    sweeps = sweeps_of(arrays, TOL)
     rows = [
         [
             size,
@@ -479,7 +498,7 @@ def vs_bettermdptools(size: int, *, repeats: int, timeout: float):
             "--theta",
             repr(theta),
             "--n-iters",
-            str(sweeps + 200),
+            str(plain_sweeps(arrays, TOL * (1 - GAMMA) / GAMMA) + 200),
         ],
         timeout=timeout,
     )
@@ -691,9 +710,8 @@ def main(argv: list[str] | None = None) -> int:
             format_table(headers, rows) + "\n\n"
             "speed-up = its time / ours (total: its construction + run against our model build + value "
             "iteration; solve: its run() against our value_iteration). Its constructor computes Puterman's "
-            "iteration bound, a loop over states; its span stopping rule needs fewer sweeps than our "
-            "sup-norm "
-            "rule, which is why its run alone can be faster.",
+            "iteration bound, a loop over states. Both stop on the span of the change; ours also "
+            "shifts V to the midpoint of MacQueen's bounds, so its V is accurate, not only its policy.",
         )
     else:
         show(

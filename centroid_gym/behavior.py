@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from centroid_gym._checks import check_choice, check_positive, check_reward, describe
-from centroid_gym.mdp import TabularMDP
+from centroid_gym._checks import check_choice, check_positive, check_reward
+from centroid_gym.mdp import TabularMDP, check_mdp
 from centroid_gym.planning import boltzmann_policy, greedy_policy, soft_value_iteration, value_iteration
 
 __all__ = ["MODELS", "expert_policy"]
@@ -60,8 +60,7 @@ def expert_policy(
         ValueError, TypeError: on an unknown model, a reward of the wrong shape, or a
             temperature that is not a positive number.
     """
-    if not isinstance(mdp, TabularMDP):
-        raise TypeError(f"mdp must be a TabularMDP, got {describe(mdp)}")
+    check_mdp(mdp)
     model = check_choice(model, MODELS, name="model")
     r = check_reward(reward, mdp.n_states, mdp.n_actions)
     lam = check_positive(temperature, name="temperature")

@@ -62,7 +62,7 @@ from centroid_gym._checks import (
     describe,
 )
 from centroid_gym.data import Demonstrations
-from centroid_gym.mdp import TabularMDP
+from centroid_gym.mdp import TabularMDP, check_mdp
 from centroid_gym.planning import plan, policy_transitions, support
 
 __all__ = [
@@ -232,8 +232,7 @@ def exact_centroid(mdp: TabularMDP, expert_policy: Any, *, model: str, pi_min: f
             wrong shape or not a distribution, or (OPT) a policy that is not
             deterministic on the support (naming the first such state).
     """
-    if not isinstance(mdp, TabularMDP):
-        raise TypeError(f"mdp must be a TabularMDP, got {describe(mdp)}")
+    check_mdp(mdp)
     model = check_choice(model, MODELS, name="model")
     pi_min = _check_pi_min(pi_min)
     S, A = mdp.n_states, mdp.n_actions
@@ -444,8 +443,7 @@ def visit_probability(
     Returns:
         ``(S,)`` float64 in ``[0, 1]``.
     """
-    if not isinstance(mdp, TabularMDP):
-        raise TypeError(f"mdp must be a TabularMDP, got {describe(mdp)}")
+    check_mdp(mdp)
     pi = check_policy(policy, mdp.n_states, mdp.n_actions)
     H = check_int(horizon, name="horizon", minimum=1)
     S = mdp.n_states
@@ -530,8 +528,7 @@ def sample_bound(
             some support state cannot be reached within ``horizon`` steps
             (``p_min^H = 0``; ``H >= S`` always suffices, lemma ``lemma: positive pmin``).
     """
-    if not isinstance(mdp, TabularMDP):
-        raise TypeError(f"mdp must be a TabularMDP, got {describe(mdp)}")
+    check_mdp(mdp)
     model = check_choice(model, MODELS, name="model")
     pi = check_policy(policy, mdp.n_states, mdp.n_actions)
     H = check_int(horizon, name="horizon", minimum=1)
@@ -626,8 +623,7 @@ def transfer(
             ``target_mdp``'s, and on every error of the two steps.
     """
     demos = _check_demos(demos)
-    if not isinstance(target_mdp, TabularMDP):
-        raise TypeError(f"target_mdp must be a TabularMDP, got {describe(target_mdp)}")
+    check_mdp(target_mdp, name="target_mdp")
     if (demos.n_states, demos.n_actions) != (target_mdp.n_states, target_mdp.n_actions):
         raise ValueError(
             f"demos has n_states={demos.n_states}, n_actions={demos.n_actions} but target_mdp has "

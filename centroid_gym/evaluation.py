@@ -23,7 +23,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from centroid_gym._checks import as_float_array, check_policy, check_reward, describe
-from centroid_gym.mdp import TabularMDP
+from centroid_gym.mdp import TabularMDP, check_mdp
 from centroid_gym.planning import occupancy, plan
 
 __all__ = [
@@ -46,12 +46,6 @@ class Estimate(NamedTuple):
     """Its standard error (sample standard deviation over ``sqrt(n)``)."""
 
 
-def _check_mdp(mdp: Any, name: str = "mdp") -> TabularMDP:
-    if not isinstance(mdp, TabularMDP):
-        raise TypeError(f"{name} must be a TabularMDP, got {describe(mdp)}")
-    return mdp
-
-
 def _live(mdp: TabularMDP, x: np.ndarray) -> np.ndarray:
     """``x: (..., S, A)`` with the terminal states' entries set to zero."""
     return np.where(mdp.terminal[:, None], 0.0, x) if mdp.terminal.any() else x
@@ -63,7 +57,7 @@ def _uniform(mdp: TabularMDP) -> np.ndarray:
 
 def policy_value(mdp: TabularMDP, policy: Any, reward: Any) -> float:
     """``V^pi(mu0; r) = sum_{s,a} d(s, a) r(s, a) / (1 - gamma)`` for ``policy, reward: (S, A)``."""
-    mdp = _check_mdp(mdp)
+    mdp = check_mdp(mdp)
     r = _live(mdp, check_reward(reward, mdp.n_states, mdp.n_actions))
     return float((occupancy(mdp, policy) * r).sum() / (1.0 - mdp.gamma))
 
@@ -114,7 +108,7 @@ def normalized_suboptimality(
     Returns:
         The normalised suboptimality.
     """
-    mdp = _check_mdp(mdp)
+    mdp = check_mdp(mdp)
     r = check_reward(reward, mdp.n_states, mdp.n_actions)
     best = _oracle(mdp, r, cost, budget) if oracle_policy is None else oracle_policy
     v_best = policy_value(mdp, best, r)
@@ -153,7 +147,7 @@ def expected_suboptimality(
         :class:`Estimate` ``(mean, stderr)``; ``(nan, nan)`` when the uniform policy is
         optimal on average.
     """
-    mdp = _check_mdp(mdp)
+    mdp = check_mdp(mdp)
     S, A = mdp.n_states, mdp.n_actions
     R = as_float_array(rewards, name="rewards")
     if R.ndim != 3 or R.shape[1:] != (S, A) or R.shape[0] < 2:
@@ -183,8 +177,8 @@ def occupancy_l1(
         target_mdp: ``M'``, where ``policy: (S, A)`` runs.
         source_mdp: ``M``, where ``expert_policy: (S, A)`` ran (same ``S`` and ``A``).
     """
-    target_mdp = _check_mdp(target_mdp, "target_mdp")
-    source_mdp = _check_mdp(source_mdp, "source_mdp")
+    target_mdp = check_mdp(target_mdp, name="target_mdp")
+    source_mdp = check_mdp(source_mdp, name="source_mdp")
     if (target_mdp.n_states, target_mdp.n_actions) != (source_mdp.n_states, source_mdp.n_actions):
         raise ValueError(
             "target_mdp and source_mdp must have the same states and actions, got "

@@ -42,7 +42,7 @@ from centroid_gym._checks import (
     check_positive,
     describe,
 )
-from centroid_gym.mdp import TabularMDP
+from centroid_gym.mdp import TabularMDP, check_mdp
 from centroid_gym.planning import policy_transitions, support
 
 __all__ = ["default_bounds", "sample_feasible_rewards", "sample_hypercube_rewards"]
@@ -236,6 +236,5 @@ def sample_hypercube_rewards(mdp: TabularMDP, *, n: int, rng: np.random.Generato
     """
     n = check_int(n, name="n", minimum=1)
     rng = _check_rng(rng)
-    if not isinstance(mdp, TabularMDP):
-        raise TypeError(f"mdp must be a TabularMDP, got {describe(mdp)}")
+    check_mdp(mdp)
     return rng.uniform(-1.0, 1.0, size=(n, mdp.n_states, mdp.n_actions))

@@ -22,7 +22,7 @@ from scipy.sparse import csgraph
 
 from centroid_gym._checks import PROB_ATOL, as_float_array, describe
 
-__all__ = ["TabularMDP", "TabularModel"]
+__all__ = ["TabularMDP", "TabularModel", "check_mdp"]
 
 
 class TabularMDP:
@@ -122,7 +122,12 @@ class TabularMDP:
 
         ``initial`` is an ``(S,)`` distribution or a state index (one-hot).
         """
-        if isinstance(initial, int | np.integer) and not isinstance(initial, bool):
+        if isinstance(initial, bool) or (np.ndim(initial) == 0 and not isinstance(initial, int | np.integer)):
+            raise TypeError(
+                f"initial must be a state index (int) or a distribution of shape ({self._n_states},), "
+                f"got {describe(initial)}"
+            )
+        if isinstance(initial, int | np.integer):
             if not 0 <= int(initial) < self._n_states:
                 raise ValueError(
                     f"initial state must be in [0, {self._n_states}), got {int(initial)}"
@@ -211,6 +216,14 @@ class TabularMDP:
             f"TabularMDP(n_states={self._n_states}, n_actions={self._n_actions}, "
             f"gamma={self._gamma}, {kind}, terminal={int(self._terminal.sum())})"
         )
+
+
+def check_mdp(mdp: Any, *, name: str = "mdp") -> TabularMDP:
+    """``mdp`` itself, after checking that it is a :class:`TabularMDP` (``TypeError``
+    naming ``name`` otherwise)."""
+    if not isinstance(mdp, TabularMDP):
+        raise TypeError(f"{name} must be a TabularMDP, got {describe(mdp)}")
+    return mdp
 
 
 class TabularModel(NamedTuple):

@@ -17,7 +17,7 @@ import scipy.sparse as sp
 
 from centroid_gym._checks import check_int, check_policy, check_positive, check_reward
 from centroid_gym.lp import constrained_plan
-from centroid_gym.mdp import TabularMDP, reachable
+from centroid_gym.mdp import TabularMDP, check_mdp, reachable
 
 __all__ = [
     "ConvergenceWarning",
@@ -41,6 +41,7 @@ class ConvergenceWarning(UserWarning):
 
 
 def _effective_reward(mdp: TabularMDP, reward: Any, name: str = "reward") -> np.ndarray:
+    check_mdp(mdp)
     r = check_reward(reward, mdp.n_states, mdp.n_actions, name=name)
     if mdp.terminal.any():
         r = np.where(mdp.terminal[:, None], 0.0, r)
@@ -222,6 +223,7 @@ def boltzmann_policy(Q: Any, *, temperature: float) -> np.ndarray:
 def policy_transitions(mdp: TabularMDP, policy: np.ndarray) -> np.ndarray | sp.csr_array:
     """``P_pi(s, s') = sum_a pi(a|s) P(s'|s, a)`` as an ``(S, S)`` matrix (sparse when
     the MDP is). Only actions with ``pi(a|s) > 0`` contribute to the pattern."""
+    check_mdp(mdp)
     S, A = mdp.n_states, mdp.n_actions
     if not mdp.is_sparse:
         return np.einsum("sa,sat->st", policy, mdp.dense_transitions())
@@ -280,6 +282,7 @@ def policy_evaluation(
     beyond (stopping once within ``tol * max(1, max|V|)`` of the solution).
     ``initial @ V == sum(occupancy(mdp, policy) * reward) / (1 - gamma)``.
     """
+    check_mdp(mdp)
     pi = check_policy(policy, mdp.n_states, mdp.n_actions)
     r = _effective_reward(mdp, reward)
     r_pi = (pi * r).sum(axis=1)
@@ -295,6 +298,7 @@ def occupancy(mdp: TabularMDP, policy: Any, *, tol: float = 1e-12, max_iter: int
     ``policy`` says there: two policies that differ only on terminal states have the
     same occupancy (and the empirical occupancy of recorded episodes agrees with it).
     """
+    check_mdp(mdp)
     pi = check_policy(policy, mdp.n_states, mdp.n_actions)
     if mdp.terminal.any():
         pi = np.where(mdp.terminal[:, None], 1.0 / mdp.n_actions, pi)
@@ -313,6 +317,7 @@ def support(mdp: TabularMDP, policy: Any) -> np.ndarray:
     Returns:
         ``(S,)`` bool.
     """
+    check_mdp(mdp)
     pi = check_policy(policy, mdp.n_states, mdp.n_actions)
     P_pi = sp.csr_array(policy_transitions(mdp, pi))
     return reachable(P_pi, np.flatnonzero(np.asarray(mdp.initial) > 0))
@@ -340,6 +345,7 @@ def plan(
     Raises:
         ValueError: on a cost without a budget (or the reverse), or a budget no policy meets.
     """
+    check_mdp(mdp)
     check_reward(reward, mdp.n_states, mdp.n_actions)
     if (cost is None) != (budget is None):
         given, missing = ("cost", "budget") if budget is None else ("budget", "cost")

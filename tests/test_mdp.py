@@ -94,6 +94,8 @@ def test_terminal_states_must_loop():
 def test_with_initial_validates():
     with pytest.raises(ValueError, match=r"initial state must be in \[0, 2\)"):
         chain().with_initial(2)
+    with pytest.raises(TypeError, match="initial must be a state index"):
+        chain().with_initial(1.0)
     with pytest.raises(ValueError, match="gamma must be in"):
         chain().with_gamma(1.0)
 

@@ -254,6 +254,22 @@ def test_bad_input(call, exc, fragment):
     assert fragment in str(info.value)
 
 
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda: cg.value_iteration("mdp", np.zeros((2, 2))),
+        lambda: cg.soft_value_iteration(None, np.zeros((2, 2)), temperature=1.0),
+        lambda: cg.policy_evaluation({}, np.ones((2, 1)), np.zeros((2, 1))),
+        lambda: cg.occupancy(np.eye(2), np.ones((2, 1))),
+        lambda: cg.support(3, np.ones((2, 1))),
+        lambda: cg.plan([1], np.zeros((2, 2))),
+    ],
+)
+def test_planners_refuse_what_is_not_an_mdp(call):
+    with pytest.raises(TypeError, match="mdp must be a TabularMDP"):
+        call()
+
+
 def test_non_convergence_warns():
     mdp = grid(3, 3, gamma=0.99)
     reward = np.zeros((9, 5))

@@ -14,7 +14,7 @@ import numpy as np
 
 from centroid_gym._checks import describe
 from centroid_gym.data import Demonstrations
-from centroid_gym.mdp import TabularMDP
+from centroid_gym.mdp import TabularMDP, check_mdp
 
 __all__ = ["check_demonstrations", "check_source_target", "counts", "empirical_occupancy", "empirical_policy"]
 
@@ -35,9 +35,8 @@ def check_demonstrations(demos: Any, mdp: TabularMDP, *, name: str = "demonstrat
 
 def check_source_target(source: Any, target: Any) -> None:
     """Check that ``source`` and ``target`` are :class:`TabularMDP` with the same ``(S, A)``."""
-    for name, mdp in (("source", source), ("target", target)):
-        if not isinstance(mdp, TabularMDP):
-            raise TypeError(f"{name} must be a TabularMDP, got {describe(mdp)}")
+    check_mdp(source, name="source")
+    check_mdp(target, name="target")
     S, A = source.n_states, source.n_actions
     if (target.n_states, target.n_actions) != (S, A):
         raise ValueError(

@@ -16,7 +16,7 @@ from centroid_gym._checks import check_policy, describe
 from centroid_gym.baselines._empirical import check_demonstrations, empirical_policy
 from centroid_gym.data import Demonstrations
 from centroid_gym.lp import cost_constraint
-from centroid_gym.mdp import TabularMDP
+from centroid_gym.mdp import TabularMDP, check_mdp
 from centroid_gym.planning import occupancy, support
 
 __all__ = ["BCResult", "bc_transfer"]
@@ -62,8 +62,7 @@ def bc_transfer(
     Returns:
         :class:`BCResult`.
     """
-    if not isinstance(target, TabularMDP):
-        raise TypeError(f"target must be a TabularMDP, got {describe(target)}")
+    check_mdp(target, name="target")
     if (cost is None) != (budget is None):
         given, missing = ("cost", "budget") if budget is None else ("budget", "cost")
         raise ValueError(

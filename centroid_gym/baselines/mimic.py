@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from centroid_gym._checks import as_float_array, check_probability_rows, describe
+from centroid_gym._checks import as_float_array, check_probability_rows
 from centroid_gym.baselines._empirical import check_demonstrations, empirical_occupancy
 from centroid_gym.data import Demonstrations
 from centroid_gym.lp import (
@@ -32,7 +32,7 @@ from centroid_gym.lp import (
     policy_from_occupancy,
     solve_lp,
 )
-from centroid_gym.mdp import TabularMDP
+from centroid_gym.mdp import TabularMDP, check_mdp
 
 __all__ = ["MimicResult", "mimic"]
 
@@ -100,8 +100,7 @@ def mimic(
             an occupancy that is not a distribution, a cost without a budget (or the
             reverse), or a budget no policy meets (giving the smallest reachable cost).
     """
-    if not isinstance(target, TabularMDP):
-        raise TypeError(f"target must be a TabularMDP, got {describe(target)}")
+    check_mdp(target, name="target")
     if (cost is None) != (budget is None):
         given, missing = ("cost", "budget") if budget is None else ("budget", "cost")
         raise ValueError(f"mimic got a {given} without a {missing}: pass both cost= and budget=, or neither")
