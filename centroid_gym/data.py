@@ -418,7 +418,7 @@ class Demonstrations:
             raise FileNotFoundError(f"no dataset file at {path!r}")
         try:
             zf = zipfile.ZipFile(path, "r")
-        except Exception as exc:  # zipfile raises many kinds (BadZipFile, NotImplementedError, ...)
+        except Exception as exc:  # zipfile raises many kinds (BadZipFile, unknown compression, ...)
             raise DatasetError(
                 f"{path!r} is not a demonstrations file (not a readable zip archive, perhaps "
                 f"truncated or of another format): {exc}"
