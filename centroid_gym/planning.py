@@ -220,11 +220,12 @@ def boltzmann_policy(Q: Any, *, temperature: float) -> np.ndarray:
     return z / z.sum(axis=1, keepdims=True)
 
 
-def policy_transitions(mdp: TabularMDP, policy: np.ndarray) -> np.ndarray | sp.csr_array:
+def policy_transitions(mdp: TabularMDP, policy: Any) -> np.ndarray | sp.csr_array:
     """``P_pi(s, s') = sum_a pi(a|s) P(s'|s, a)`` as an ``(S, S)`` matrix (sparse when
     the MDP is). Only actions with ``pi(a|s) > 0`` contribute to the pattern."""
     check_mdp(mdp)
     S, A = mdp.n_states, mdp.n_actions
+    policy = check_policy(policy, S, A)
     if not mdp.is_sparse:
         return np.einsum("sa,sat->st", policy, mdp.dense_transitions())
     flat = policy.ravel()
