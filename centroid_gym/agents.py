@@ -29,6 +29,7 @@ import numpy as np
 from gymnasium import spaces
 
 from centroid_gym._checks import check_int, check_positive, describe
+from centroid_gym.planning import greedy_policy
 from centroid_gym.states import StateFn, state_mapper
 
 __all__ = ["QLearning", "sb3_policy_table", "train_sb3"]
@@ -163,6 +164,8 @@ class QLearning:
                 alpha = visits[s][a] ** -power
             elif callable(schedule):
                 alpha = float(schedule(step))
+                if not 0.0 < alpha <= 1.0:  # a NaN or negative rate would corrupt q_ quietly
+                    raise ValueError(f"learning_rate({step}) must return a number in (0, 1], got {alpha!r}")
             else:
                 alpha = float(schedule)
             target = float(r) if terminated else float(r) + gamma * max(q[s_next])
@@ -183,10 +186,7 @@ class QLearning:
         """The greedy policy of ``q_``: ``(S, A)`` one-hot, ties to the lowest index."""
         if not hasattr(self, "q_"):
             raise RuntimeError("QLearning.policy() needs learn() first")
-        best = np.argmax(self.q_, axis=1)
-        pi = np.zeros_like(self.q_)
-        pi[np.arange(pi.shape[0]), best] = 1.0
-        return pi
+        return greedy_policy(self.q_, atol=0.0)
 
 
 # -- Stable-Baselines3 ---------------------------------------------------------------------
@@ -250,6 +250,11 @@ def sb3_policy_table(model: Any, env: gym.Env | None = None, *, deterministic: b
 
     Returns:
         ``(S, A)`` float64 policy, row ``s`` for observation ``s + space.start``.
+
+    Raises:
+        TypeError: on non-``Discrete`` spaces, or ``deterministic=False`` for a model
+            without an action distribution (DQN).
+        ValueError: if ``predict`` returns actions outside the action space.
     """
     obs_space = (env if env is not None else model).observation_space
     act_space = (env if env is not None else model).action_space
@@ -262,11 +267,19 @@ def sb3_policy_table(model: Any, env: gym.Env | None = None, *, deterministic: b
     obs = np.arange(S, dtype=np.int64) + int(obs_space.start)
     if deterministic:
         actions, _ = model.predict(obs, deterministic=True)
+        actions = np.asarray(actions, dtype=np.int64).reshape(S) - int(act_space.start)
+        if actions.min() < 0 or actions.max() >= A:  # a negative column would wrap silently
+            raise ValueError(
+                f"model.predict returned actions outside [0, {A}) (after the space's start): {actions}"
+            )
         pi = np.zeros((S, A))
-        pi[np.arange(S), np.asarray(actions, dtype=np.int64).reshape(S) - int(act_space.start)] = 1.0
+        pi[np.arange(S), actions] = 1.0
         return pi
-    if not hasattr(model.policy, "get_distribution"):
-        raise TypeError(f"{type(model).__name__} has no stochastic policy: use deterministic=True")
+    if not hasattr(getattr(model, "policy", None), "get_distribution"):
+        raise TypeError(
+            f"{type(model).__name__} has no stochastic policy (policy.get_distribution): "
+            "use deterministic=True"
+        )
     import torch
 
     with torch.no_grad():

@@ -68,10 +68,9 @@ def expert_policy(
         _, Q = value_iteration(mdp, r, tol=tol)
         return greedy_policy(Q)
     if model == "mce":
-        V, Q = soft_value_iteration(mdp, r, temperature=lam, tol=tol)
-        pi = np.exp((Q - V[:, None]) / lam)
-        # V is a log-sum-exp of Q, so rows sum to 1 up to round-off; terminal states
-        # (V = 0, Q = 0) get exp(0) = 1 per action and are made uniform.
-        return pi / pi.sum(axis=1, keepdims=True)
+        _, Q = soft_value_iteration(mdp, r, temperature=lam, tol=tol)
+        # V_lambda is lambda * log-sum-exp(Q / lambda), so exp((Q - V) / lambda) is the
+        # softmax of Q / lambda; terminal states (Q = 0) get the uniform row.
+        return boltzmann_policy(Q, temperature=lam)
     _, Q = value_iteration(mdp, r, tol=tol)
     return boltzmann_policy(Q, temperature=lam)

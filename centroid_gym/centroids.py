@@ -61,6 +61,7 @@ from centroid_gym._checks import (
     check_positive,
     describe,
 )
+from centroid_gym.behavior import MODELS
 from centroid_gym.data import Demonstrations
 from centroid_gym.mdp import TabularMDP, check_mdp
 from centroid_gym.planning import plan, policy_transitions, support
@@ -74,9 +75,6 @@ __all__ = [
     "transfer",
     "visit_probability",
 ]
-
-#: The models of behaviour, as accepted by ``model=`` (case-insensitive).
-MODELS = ("opt", "mce", "birl")
 
 #: Transitions per block of the first-visit count (whole episodes; cache-sized).
 _FIRST_VISIT_BLOCK = 1 << 16
@@ -192,6 +190,18 @@ def _check_pi_min(pi_min: Any) -> float:
     return v
 
 
+def _check_deterministic(pi: np.ndarray, sup: np.ndarray, *, name: str, label: str) -> None:
+    """Refuse a policy that is not one-hot (within ``PROB_ATOL``) on every state of ``sup``."""
+    det = np.all((np.abs(pi) <= PROB_ATOL) | (np.abs(pi - 1.0) <= PROB_ATOL), axis=1)
+    off = sup & ~det
+    if off.any():
+        s = int(np.flatnonzero(off)[0])
+        raise ValueError(
+            f"{name} must be deterministic on the support for model='opt' ({label}), "
+            f"but state {s} has probabilities {np.round(pi[s], 6).tolist()}"
+        )
+
+
 def _rewards_from_policy(model: str, policy: np.ndarray, sup: np.ndarray, pi_min: float) -> np.ndarray:
     """The centroid of ``model`` for a policy already clipped (MCE, BIRL) or one-hot
     (OPT) on ``sup`` and set to its outside value elsewhere."""
@@ -239,13 +249,7 @@ def exact_centroid(mdp: TabularMDP, expert_policy: Any, *, model: str, pi_min: f
     pi = check_policy(expert_policy, S, A, name="expert_policy")
     sup = support(mdp, pi) & ~mdp.terminal
     if model == "opt":
-        off = sup & ~np.all((np.abs(pi) <= PROB_ATOL) | (np.abs(pi - 1.0) <= PROB_ATOL), axis=1)
-        if off.any():
-            s = int(np.flatnonzero(off)[0])
-            raise ValueError(
-                f"expert_policy must be deterministic on the support for model='opt' "
-                f"(thr: centroid OPT), but state {s} has probabilities {np.round(pi[s], 6).tolist()}"
-            )
+        _check_deterministic(pi, sup, name="expert_policy", label="thr: centroid OPT")
         onehot = np.zeros((S, A))
         onehot[np.arange(S), np.argmax(pi, axis=1)] = 1.0
         policy = np.where(sup[:, None], onehot, 1.0 / A)
@@ -474,7 +478,7 @@ def visit_probability(
         # M[:, j] is the not-yet-visited sub-distribution for target tg[j] (column layout
         # so that each step is one sparse-times-dense product).
         M = np.repeat(mu[:, None], tg.size, axis=1)
-        hit = M[tg, cols].copy()
+        hit = M[tg, cols]  # fancy indexing copies
         M[tg, cols] = 0.0
         for _ in range(H - 1):
             M = P_T @ M
@@ -548,13 +552,7 @@ def sample_bound(
                 "epsilon and pi_min are not used by the OPT bound (thr: sample OPT recovers the "
                 f"centroid exactly), got epsilon={epsilon!r}, pi_min={pi_min!r}"
             )
-        det = np.all((np.abs(pi) <= PROB_ATOL) | (np.abs(pi - 1.0) <= PROB_ATOL), axis=1)
-        if not det[sup].all():
-            s = int(np.flatnonzero(sup & ~det)[0])
-            raise ValueError(
-                f"policy must be deterministic on the support for model='opt' (thr: sample OPT), "
-                f"but state {s} has probabilities {np.round(pi[s], 6).tolist()}"
-            )
+        _check_deterministic(pi, sup, name="policy", label="thr: sample OPT")
     else:
         if epsilon is None:
             raise ValueError(f"epsilon is required for model={model!r}: the target sup-norm error in (0, 1)")

@@ -20,9 +20,10 @@ from typing import Any
 
 import numpy as np
 
+from centroid_gym.behavior import MODELS
+
 __all__ = ["main"]
 
-MODELS = ("opt", "mce", "birl")
 #: Methods of the demo (the fast ones; the benchmark runs them all).
 DEMO_METHODS = ("centroid-opt", "centroid-exact", "mimic", "bc", "best-case", "oracle")
 
@@ -153,6 +154,13 @@ def _scenario_from_args(args: argparse.Namespace) -> Any:
     from centroid_gym.scenarios import EnvConfig, Scenario, get_scenario
 
     if args.scenario:
+        # Options of a custom pair would be ignored by a built-in scenario: refuse them.
+        custom = ("source", "target", "model", "source_kwargs", "target_kwargs", "target_start", "budget")
+        given = [f"--{k.replace('_', '-')}" for k in custom if getattr(args, k) is not None]
+        if args.minigrid:
+            given.append("--minigrid")
+        if given:
+            raise CLIError(f"--scenario cannot be combined with {', '.join(given)} (custom-pair options)")
         sc = get_scenario(args.scenario)
         changes = {
             k: v
@@ -173,20 +181,23 @@ def _scenario_from_args(args: argparse.Namespace) -> Any:
         temperature=args.temperature,
         gamma=args.gamma,
         target_gammas=tuple(args.target_gamma or [args.gamma]),
-        n_episodes=args.episodes or 100,
-        horizon=args.horizon or 100,
+        # 0 is refused by Scenario, not replaced by the default.
+        n_episodes=100 if args.episodes is None else args.episodes,
+        horizon=100 if args.horizon is None else args.horizon,
         target_start=args.target_start,
         budget=args.budget,
     )
 
 
-def _run_seeds(scenario: Any, seeds: Sequence[int], methods: Sequence[str] | None, n_feasible: int) -> list:
+def _run_seeds(
+    scenario: Any, seeds: Sequence[int], methods: Sequence[str] | None, n_feasible: int, desc: str
+) -> list:
     from centroid_gym.scenarios import METHODS, run_scenario
 
     names = list(methods) if methods else list(METHODS)
     steps = len(seeds) * (3 + len(scenario.target_gammas) * len(names))
     runs = []
-    with _progress(steps, scenario.name) as bar:
+    with _progress(steps, desc) as bar:
 
         def tick(label: str) -> None:
             bar.set_postfix_str(label, refresh=False)
@@ -202,8 +213,10 @@ def _run_seeds(scenario: Any, seeds: Sequence[int], methods: Sequence[str] | Non
 def _transfer(args: argparse.Namespace) -> int:
     from centroid_gym.scenarios import markdown_table, summarize
 
+    if args.seeds < 1:
+        raise CLIError(f"--seeds must be an integer >= 1, got {args.seeds}")
     scenario = _scenario_from_args(args)
-    runs = _run_seeds(scenario, range(args.seeds), args.methods, args.n_feasible)
+    runs = _run_seeds(scenario, range(args.seeds), args.methods, args.n_feasible, scenario.name)
     table = markdown_table(summarize(runs))
     print(f"{scenario.title}: {len(runs)} seed(s), N={scenario.n_episodes}, H={scenario.horizon}\n")
     print(table)
@@ -217,9 +230,7 @@ def _transfer(args: argparse.Namespace) -> int:
 def _plot(args: argparse.Namespace) -> int:
     from centroid_gym.scenarios import get_scenario, plot_run, run_scenario
 
-    sc = get_scenario(args.scenario)
-    if sc.grid is None:
-        raise CLIError(f"scenario {sc.name!r} has no grid layout to draw; pick one of the grid scenarios")
+    sc = get_scenario(args.scenario)  # argparse offers only the scenarios with a grid
     wanted = [f"centroid-{sc.model}" if m == "centroid" else m for m in args.methods]
     run = run_scenario(sc, seed=args.seed, methods=sorted(set(wanted)), n_feasible=2)
     plot_run(run, args.out, methods=wanted)
@@ -247,19 +258,13 @@ def _bench(args: argparse.Namespace) -> int:
 
 # -- demo --------------------------------------------------------------------------------
 def _demo(args: argparse.Namespace) -> int:
-    from centroid_gym.scenarios import get_scenario, markdown_table, plot_run, run_scenario, summarize
+    from centroid_gym.scenarios import get_scenario, markdown_table, plot_run, summarize
 
     t0 = time.perf_counter()
     sc = get_scenario("opt-reversed")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    with _progress(3 + len(sc.target_gammas) * len(DEMO_METHODS), "demo") as bar:
-
-        def tick(label: str) -> None:
-            bar.set_postfix_str(label, refresh=False)
-            bar.update(1)
-
-        run = run_scenario(sc, seed=0, methods=DEMO_METHODS, n_feasible=1000, progress=tick)
+    (run,) = _run_seeds(sc, [0], DEMO_METHODS, 1000, "demo")
     table = markdown_table(summarize([run]))
     header = (
         f"# {sc.title}\n\nExpert: OPT on the 10x10 grid (gamma {sc.gamma:g}), {sc.n_episodes} "

@@ -546,8 +546,9 @@ class Demonstrations:
         come back exactly.
 
         Raises:
-            TypeError: on a non-``Discrete`` action space, or non-``Discrete``
-                observations without ``state_fn`` (or with it but without ``n_states``).
+            TypeError: on a non-``Discrete`` action space, non-``Discrete``
+                observations without ``state_fn`` (or with it but without ``n_states``),
+                or a ``state_fn`` that returns something other than integers.
             ValueError: on a state out of range.
             FileNotFoundError: if no local dataset has this id.
         """
@@ -586,11 +587,11 @@ class Demonstrations:
             if state_fn is None:
                 obs = np.asarray(episode.observations, dtype=np.int64).reshape(n + 1) - obs_start
             else:
-                obs = np.fromiter(
-                    (state_fn(env, _index(episode.observations, t)) for t in range(n + 1)),
-                    dtype=np.int64,
-                    count=n + 1,
-                )
+                obs = np.asarray([state_fn(env, _index(episode.observations, t)) for t in range(n + 1)])
+                # Integers only (as for the recorder's state_fn): a cast would truncate 2.7 to 2.
+                if obs.dtype.kind not in "iu":
+                    raise TypeError(f"state_fn must return integer states, got {describe(obs)}")
+                obs = obs.astype(np.int64)
             states.append(obs[:-1])
             finals.append(obs[-1])
             actions.append(np.asarray(episode.actions, dtype=np.int64).reshape(n) - act_start)

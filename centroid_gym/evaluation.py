@@ -71,13 +71,9 @@ def constraint_violation(mdp: TabularMDP, policy: Any, cost: Any, budget: float)
     """``max(0, V^pi(mu0; c) - budget)``: 0 when the policy meets the budget."""
     if isinstance(budget, bool) or not isinstance(budget, int | float | np.integer | np.floating):
         raise TypeError(f"budget must be a number, got {describe(budget)}")
+    if not np.isfinite(budget):  # a NaN budget would report no violation at all
+        raise ValueError(f"budget must be a finite number, got {budget!r}")
     return max(0.0, expected_cost(mdp, policy, cost) - float(budget))
-
-
-def _oracle(mdp: TabularMDP, reward: np.ndarray, cost: Any, budget: float | None) -> np.ndarray:
-    if cost is None:
-        return plan(mdp, reward)
-    return plan(mdp, reward, cost=cost, budget=budget)
 
 
 def normalized_suboptimality(
@@ -103,14 +99,18 @@ def normalized_suboptimality(
         policy: ``(S, A)`` policy to score.
         reward: ``(S, A)`` true reward.
         cost, budget: the constraint of ``M'`` (both or neither).
-        oracle_policy: ``(S, A)`` precomputed oracle (skips the planning).
+        oracle_policy: ``(S, A)`` precomputed oracle (skips the planning, so ``cost`` and
+            ``budget`` are then unused).
 
     Returns:
         The normalised suboptimality.
     """
     mdp = check_mdp(mdp)
     r = check_reward(reward, mdp.n_states, mdp.n_actions)
-    best = _oracle(mdp, r, cost, budget) if oracle_policy is None else oracle_policy
+    if oracle_policy is None:
+        best = plan(mdp, r, cost=cost, budget=budget)  # refuses a cost without a budget, or the reverse
+    else:
+        best = check_policy(oracle_policy, mdp.n_states, mdp.n_actions, name="oracle_policy")
     v_best = policy_value(mdp, best, r)
     scale = v_best - policy_value(mdp, _uniform(mdp), r)
     if scale <= 1e-12 * max(1.0, abs(v_best)):
@@ -154,11 +154,11 @@ def expected_suboptimality(
         raise ValueError(f"rewards must have shape (n, {S}, {A}) with n >= 2, got shape {R.shape}")
     pi = check_policy(policy, S, A)
     R = _live(mdp, R)
-    best = _oracle(mdp, R.mean(axis=0), cost, budget)
+    r_mean = R.mean(axis=0)
+    best = plan(mdp, r_mean, cost=cost, budget=budget)
     # Per-draw values by one tensor contraction with each occupancy.
     d_best, d_pi, d_unif = (occupancy(mdp, p) for p in (best, pi, _uniform(mdp)))
     gap = np.tensordot(R, d_best - d_pi, axes=([1, 2], [0, 1])) / (1.0 - mdp.gamma)
-    r_mean = R.mean(axis=0)
     j_best = float((r_mean * d_best).sum()) / (1.0 - mdp.gamma)
     scale = j_best - float((r_mean * d_unif).sum()) / (1.0 - mdp.gamma)
     if scale <= 1e-12 * max(1.0, abs(j_best)):

@@ -42,7 +42,7 @@ from centroid_gym._checks import (
     check_positive,
     describe,
 )
-from centroid_gym.mdp import TabularMDP, check_mdp
+from centroid_gym.mdp import TabularMDP, _check_gamma, check_mdp
 from centroid_gym.planning import policy_transitions, support
 
 __all__ = ["default_bounds", "sample_feasible_rewards", "sample_hypercube_rewards"]
@@ -67,9 +67,13 @@ def default_bounds(
     hypercube ``[-1, 1]^(SA)`` (Proposition ``prop: rel hypercube``).
 
     OPT: ``C1 = C2 = (1 + gamma) / (1 - gamma)``; MCE: ``(2 + lambda log A) / (1 - gamma)``;
-    BIRL: ``1 / (1 - gamma)``.
+    BIRL: ``1 / (1 - gamma)``. ``gamma`` in ``[0, 1)``, ``n_actions >= 1``, ``temperature``
+    (``lambda``, MCE only) ``> 0``.
     """
     model = check_choice(model, MODELS, name="model")
+    gamma = _check_gamma(gamma)
+    n_actions = check_int(n_actions, name="n_actions", minimum=1)
+    temperature = check_positive(temperature, name="temperature")
     if model == "opt":
         c = (1.0 + gamma) / (1.0 - gamma)
     elif model == "mce":
@@ -153,6 +157,7 @@ def sample_feasible_rewards(
             probability on the support, or an advantage bound the expert's exceeds.
     """
     model = check_choice(model, MODELS, name="model")
+    check_mdp(mdp)
     n = check_int(n, name="n", minimum=1)
     rng = _check_rng(rng)
     S, A, gamma = mdp.n_states, mdp.n_actions, mdp.gamma
@@ -212,11 +217,15 @@ def sample_feasible_rewards(
         if best is None:
             V *= np.exp(-_log_abs_det_W(mdp, completion) / S)
         else:
-            # k_pi depends on the optimal actions drawn outside the support.
-            for i in range(n):
+            # k_pi depends on the optimal actions drawn outside the support: one
+            # determinant per distinct completion, shared by the draws that drew it.
+            choices, which = np.unique(best, axis=0, return_inverse=True)
+            k_pi = np.empty(len(choices))
+            for j, choice in enumerate(choices):
                 completion[out] = 0.0
-                completion[out, best[i]] = 1.0
-                V[i] *= np.exp(-_log_abs_det_W(mdp, completion) / S)
+                completion[out, choice] = 1.0
+                k_pi[j] = np.exp(-_log_abs_det_W(mdp, completion) / S)
+            V *= k_pi[which.ravel()][:, None]
     term = mdp.terminal
     if term.any():
         V[:, term] = 0.0

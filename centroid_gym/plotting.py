@@ -76,7 +76,10 @@ def _mask(x: Any, n: int, name: str) -> np.ndarray:
     arr = np.asarray(x)
     if arr.shape != (n,):
         raise ValueError(f"{name} must have shape ({n},), got {describe(arr)}")
-    return arr > 0 if arr.dtype != np.bool_ else arr
+    if arr.dtype == np.bool_:
+        return arr
+    # Numbers (a start distribution, a cost): finite, positive where marked; NaN is refused.
+    return as_float_array(arr, name=name) > 0
 
 
 def draw_policy(

@@ -25,8 +25,9 @@ from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
 from centroid_gym._checks import check_int, check_policy, describe
+from centroid_gym.agents import sb3_policy_table
 from centroid_gym.data import Demonstrations, _check_json, _library_version
-from centroid_gym.mdp import TabularMDP
+from centroid_gym.mdp import TabularMDP, check_mdp
 from centroid_gym.states import StateFn, state_mapper
 
 __all__ = ["ExpertRecorder", "collect", "sample_demonstrations"]
@@ -341,16 +342,7 @@ def _tabulate(
     if callable(getattr(policy, "predict", None)):
         name = type(policy).__name__
         if state_fn is None and isinstance(env.observation_space, spaces.Discrete):
-            obs = np.arange(S, dtype=np.int64) + int(env.observation_space.start)
-            if deterministic:
-                actions = np.asarray(policy.predict(obs, deterministic=True)[0], dtype=np.int64).reshape(S)
-                actions = actions - int(env.action_space.start)
-                if actions.min() < 0 or actions.max() >= A:
-                    raise ValueError(f"policy.predict returned actions outside [0, {A}): {actions}")
-                pi = np.zeros((S, A))
-                pi[np.arange(S), actions] = 1.0
-            else:
-                pi = _sb3_probabilities(policy, obs, S, A)
+            pi = sb3_policy_table(policy, env, deterministic=deterministic)
             return _sampler(pi), f"{name} (Stable-Baselines3, deterministic={deterministic}), tabulated"
         return None, f"{name} (Stable-Baselines3, deterministic={deterministic}), per step"
     if callable(policy):
@@ -361,37 +353,23 @@ def _tabulate(
     )
 
 
-def _sb3_probabilities(model: Any, obs: np.ndarray, S: int, A: int) -> np.ndarray:
-    """Action probabilities of an SB3 actor-critic policy at every Discrete state."""
-    get_distribution = getattr(getattr(model, "policy", None), "get_distribution", None)
-    if get_distribution is None:
-        raise TypeError(
-            f"policy: {type(model).__name__} has no action distribution (policy.get_distribution); "
-            "pass deterministic=True"
-        )
-    import torch
-
-    with torch.no_grad():
-        tensor, _ = model.policy.obs_to_tensor(obs)
-        probs = get_distribution(tensor).distribution.probs.cpu().numpy().astype(np.float64)
-    probs = probs.reshape(S, A)
-    return probs / probs.sum(axis=1, keepdims=True)
+def _action_cdf(pi: np.ndarray) -> np.ndarray:
+    """``(S, A)`` cumulative rows of ``pi``, set to 1.0 from each row's last action of
+    positive probability on: a uniform in [0, 1) then never lands past it on rounding,
+    and "cdf <= u" skips the actions of probability zero."""
+    A = pi.shape[1]
+    cum = np.cumsum(pi, axis=1)
+    last = A - 1 - np.argmax(pi[:, ::-1] > 0, axis=1)
+    cum[np.arange(A)[None, :] >= last[:, None]] = 1.0
+    return cum
 
 
 def _sampler(pi: np.ndarray) -> tuple[list[int], list[list[float]]]:
-    """Per state: the action of a one-hot row (else -1), and the cumulative row.
-
-    The cumulative row is 1.0 from the last action with positive probability on, so a
-    uniform in [0, 1) never selects an action of probability zero.
-    """
-    A = pi.shape[1]
+    """Per state: the action of a one-hot row (else -1), and the cumulative row
+    (:func:`_action_cdf`)."""
     positive = pi > 0
     det = np.where(positive.sum(axis=1) == 1, np.argmax(positive, axis=1), -1)
-    cum = np.cumsum(pi, axis=1)
-    last = A - 1 - np.argmax(positive[:, ::-1], axis=1)
-    cum[np.arange(A)[None, :] >= last[:, None]] = 1.0
-    return det.tolist(), cum.tolist()
-
+    return det.tolist(), _action_cdf(pi).tolist()
 
 
 # -- sampling from the model -------------------------------------------------------------
@@ -428,8 +406,7 @@ def sample_demonstrations(
             :class:`~centroid_gym.TabularMDP`, a policy of the wrong shape or whose rows
             are not distributions, or a bad ``n_episodes``, ``horizon`` or ``seed``.
     """
-    if not isinstance(mdp, TabularMDP):
-        raise TypeError(f"mdp must be a centroid_gym.TabularMDP, got {describe(mdp)}")
+    check_mdp(mdp)
     S, A = mdp.n_states, mdp.n_actions
     pi = check_policy(policy, S, A)
     n = check_int(n_episodes, name="n_episodes", minimum=1)
@@ -437,11 +414,7 @@ def sample_demonstrations(
     seed = check_int(seed, name="seed", minimum=0)
     rng = np.random.default_rng(seed)
 
-    # Action CDFs, 1.0 from each row's last positive action on: a uniform in [0, 1)
-    # then never lands past it on rounding, and "cdf <= u" skips zero-probability actions.
-    cum_pi = np.cumsum(pi, axis=1)
-    last = A - 1 - np.argmax(pi[:, ::-1] > 0, axis=1)
-    cum_pi[np.arange(A)[None, :] >= last[:, None]] = 1.0
+    cum_pi = _action_cdf(pi)
     # Next states: one running sum over all of P.data; row r's CDF is the slice
     # indptr[r]:indptr[r+1] of it, offset by the sum before the row.
     P = mdp.sparse_transitions()

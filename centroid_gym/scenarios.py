@@ -4,8 +4,9 @@ A :class:`Scenario` names a source environment with its true reward (the expert'
 model of behaviour and its temperature, ``N`` trajectories of horizon ``H``, and a target
 environment: its dynamics shift, start, discount(s), cost and budget. :data:`SCENARIOS`
 holds the built-in ones (the paper's figures ``fig: experiments OPT`` and ``fig:
-experiments BIRL``, appendix ``apx: compare with MCE``, appendix H.3 (start outside the
-support, forbidden wall), and FrozenLake, CliffWalking, Taxi and MiniGrid pairs).
+experiments BIRL``, appendix ``apx: compare with MCE``, appendix H.3 ``apx: exps more
+difference`` (start outside the support, forbidden wall), and FrozenLake, CliffWalking, Taxi
+and MiniGrid pairs).
 
 :func:`run_scenario` runs one seed of one scenario end to end: make the expert from the
 true reward, record its demonstrations, estimate the centroids, run every method on the
@@ -30,7 +31,7 @@ from centroid_gym.baselines.best_case import best_case
 from centroid_gym.baselines.maxent import maxent_irl
 from centroid_gym.baselines.mimic import mimic
 from centroid_gym.baselines.policy_walk import policy_walk
-from centroid_gym.behavior import expert_policy
+from centroid_gym.behavior import MODELS, expert_policy
 from centroid_gym.centroids import estimate_centroid, exact_centroid
 from centroid_gym.evaluation import (
     constraint_violation,
@@ -66,9 +67,6 @@ __all__ = [
     "summarize",
 ]
 
-MODELS = ("opt", "mce", "birl")
-
-
 @dataclass(frozen=True)
 class EnvConfig:
     """How to make one environment: ``gym.make(id, **kwargs)``, optionally made tabular."""
@@ -91,6 +89,10 @@ def make_env(config: EnvConfig) -> gym.Env:
 
         env = MiniGridTabular(env)
     return env
+
+
+def _is_number(x: Any) -> bool:
+    return not isinstance(x, bool) and isinstance(x, int | float | np.integer | np.floating)
 
 
 @dataclass(frozen=True)
@@ -136,6 +138,18 @@ class Scenario:
         check_int(self.horizon, name="horizon", minimum=1)
         if not self.target_gammas:
             raise ValueError("target_gammas must hold at least one discount, got none")
+        # Checked here, not after the expert and its demonstrations are made.
+        targets = [(f"target_gammas[{i}]", g) for i, g in enumerate(self.target_gammas)]
+        for name, g in [("gamma", self.gamma), *targets]:
+            if not _is_number(g):
+                raise TypeError(f"{name} must be a number, got {describe(g)}")
+            if not 0 <= g < 1:
+                raise ValueError(f"{name} must be in [0, 1), got {g!r}")
+        if self.budget is not None:
+            if not _is_number(self.budget):
+                raise TypeError(f"budget must be a number or None, got {describe(self.budget)}")
+            if not (np.isfinite(self.budget) and self.budget >= 0):
+                raise ValueError(f"budget must be a finite number >= 0, got {self.budget!r}")
 
     def with_options(self, **changes: Any) -> Scenario:
         """A copy with some fields changed (``n_episodes=5`` for a quick run, ...)."""
@@ -326,7 +340,7 @@ class ScenarioRun:
 def _centroid_method(model: str) -> Callable[..., np.ndarray]:
     def run(ctx: _Context, target: TabularMDP, cost: Any, budget: Any) -> np.ndarray:
         centroid = estimate_centroid(ctx.demos, model=model)
-        return _plan(target, centroid.reward, cost, budget)
+        return plan(target, centroid.reward, cost=cost, budget=budget)
 
     return run
 
@@ -335,16 +349,11 @@ def _exact_centroid(ctx: _Context, target: TabularMDP, cost: Any, budget: Any) -
     # The closed form for the known expert: the mean of the feasible draws, so its
     # expected suboptimality must be 0 up to sampling error (a check of the whole chain).
     centroid = exact_centroid(ctx.source.mdp, ctx.expert, model=ctx.scenario.model)
-    return _plan(target, centroid.reward, cost, budget)
-
-
-def _plan(mdp: TabularMDP, reward: np.ndarray, cost: Any, budget: Any) -> np.ndarray:
-    return plan(mdp, reward) if budget is None else plan(mdp, reward, cost=cost, budget=budget)
+    return plan(target, centroid.reward, cost=cost, budget=budget)
 
 
 def _mimic(ctx: _Context, target: TabularMDP, cost: Any, budget: Any) -> np.ndarray:
-    kw = {} if budget is None else {"cost": cost, "budget": budget}
-    return mimic(target, ctx.demos, gamma=ctx.scenario.gamma, **kw).policy
+    return mimic(target, ctx.demos, gamma=ctx.scenario.gamma, cost=cost, budget=budget).policy
 
 
 def _bc(ctx: _Context, target: TabularMDP, cost: Any, budget: Any) -> np.ndarray:
@@ -352,7 +361,6 @@ def _bc(ctx: _Context, target: TabularMDP, cost: Any, budget: Any) -> np.ndarray
 
 
 def _best_case(ctx: _Context, target: TabularMDP, cost: Any, budget: Any) -> np.ndarray:
-    kw = {} if budget is None else {"cost": cost, "budget": budget}
     sc = ctx.scenario
     return best_case(
         ctx.source.mdp,
@@ -361,16 +369,18 @@ def _best_case(ctx: _Context, target: TabularMDP, cost: Any, budget: Any) -> np.
         model=sc.model,
         temperature=sc.temperature,
         rng=np.random.default_rng([ctx.seed, 1]),
-        **kw,
+        cost=cost,
+        budget=budget,
     ).policy
 
 
 def _maxent(ctx: _Context, target: TabularMDP, cost: Any, budget: Any) -> np.ndarray:
-    kw = {} if budget is None else {"cost": cost, "budget": budget}
     with warnings.catch_warnings():
         # Not reaching the occupancy tolerance is reported by the scores, not by a warning.
         warnings.simplefilter("ignore", ConvergenceWarning)
-        return maxent_irl(ctx.source.mdp, ctx.demos, target=target, n_iter=ctx.maxent_iter, **kw).policy
+        return maxent_irl(
+            ctx.source.mdp, ctx.demos, target=target, n_iter=ctx.maxent_iter, cost=cost, budget=budget
+        ).policy
 
 
 def _posterior_mean(ctx: _Context) -> np.ndarray:
@@ -395,11 +405,11 @@ def _posterior_mean(ctx: _Context) -> np.ndarray:
 
 
 def _policy_walk(ctx: _Context, target: TabularMDP, cost: Any, budget: Any) -> np.ndarray:
-    return _plan(target, _posterior_mean(ctx), cost, budget)
+    return plan(target, _posterior_mean(ctx), cost=cost, budget=budget)
 
 
 def _oracle(ctx: _Context, target: TabularMDP, cost: Any, budget: Any) -> np.ndarray:
-    return _plan(target, ctx.target_reward, cost, budget)
+    return plan(target, ctx.target_reward, cost=cost, budget=budget)
 
 
 #: Method name -> runner ``(context, target_mdp, cost, budget) -> policy``.
@@ -479,6 +489,11 @@ def run_scenario(
         raise TypeError(f"scenario must be a Scenario, got {describe(scenario)}")
     seed = check_int(seed, name="seed", minimum=0)
     n_feasible = check_int(n_feasible, name="n_feasible", minimum=2)
+    # Checked before the expensive steps below, not after them.
+    maxent_iter = check_int(maxent_iter, name="maxent_iter", minimum=1)
+    policy_walk_samples = check_int(policy_walk_samples, name="policy_walk_samples", minimum=1)
+    if isinstance(methods, str):
+        raise TypeError(f"methods must be a sequence of names from {', '.join(METHODS)}, got {methods!r}")
     names = list(METHODS) if methods is None else list(methods)
     for m in names:
         if m not in METHODS:
@@ -511,8 +526,8 @@ def run_scenario(
         pi_E,
         demos,
         source.reward,
-        maxent_iter=check_int(maxent_iter, name="maxent_iter", minimum=1),
-        policy_walk_samples=check_int(policy_walk_samples, name="policy_walk_samples", minimum=1),
+        maxent_iter=maxent_iter,
+        policy_walk_samples=policy_walk_samples,
     )
     for g in scenario.target_gammas:
         target = _target_model(scenario, g)
@@ -521,7 +536,7 @@ def run_scenario(
         budget = scenario.budget
         ctx.target_reward = target.reward
         oracle = _oracle(ctx, target.mdp, cost, budget)
-        kw = {} if budget is None else {"cost": cost, "budget": budget}
+        kw = {"cost": cost, "budget": budget}
         hyper_oracle = None
         if "policy-walk" in names:
             hyper_oracle = _policy_walk(ctx, target.mdp, cost, budget)
@@ -577,7 +592,7 @@ def expert_panel_inputs(run: ScenarioRun) -> dict[str, np.ndarray]:
 
 
 # -- tables and figures ------------------------------------------------------------------
-#: Columns of :func:`summarize`: ``(key, header, MethodResult attribute)``.
+#: Columns of :func:`summarize`: ``(MethodResult attribute, table header)``.
 _METRICS = (
     ("suboptimality", "subopt. (true r)"),
     ("expected_suboptimality", "E subopt. (paper prior)"),

@@ -9,13 +9,14 @@ wrapper) *inside* this one to log the true return.
 
 from __future__ import annotations
 
+import operator
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from centroid_gym._checks import as_float_array
+from centroid_gym._checks import as_float_array, describe
 from centroid_gym.centroids import Centroid
 from centroid_gym.states import StateFn, state_mapper
 
@@ -58,7 +59,8 @@ class CentroidReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 f"CentroidReward needs a Discrete action space, got {env.action_space!r}"
             )
         table = reward.reward if isinstance(reward, Centroid) else reward
-        table = as_float_array(table, name="reward")
+        # A copy: the table is made read-only below, and the caller's array must stay as it was.
+        table = as_float_array(table, name="reward").copy()
         to_state, n_states = state_mapper(env, state_fn)
         n_actions = int(env.action_space.n)
         if table.shape != (n_states, n_actions):
@@ -68,19 +70,15 @@ class CentroidReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
             )
         self._table = table
         self._table.setflags(write=False)
-        # Nested Python lists: indexing them is several times faster than a numpy scalar
-        # lookup, and this sits on every step.
-        self._rows: list[list[float]] = table.tolist()
         self._to_state = to_state
-        self._action_start = int(env.action_space.start)
-        # Discrete observations without a state_fn: the state is computed inline in step()
-        # (the same rule as state_mapper's), saving a function call on every step.
-        space = env.observation_space
-        self._obs_start = int(space.start) if state_fn is None else None
         self._state: int | None = None
         # Everything step() reads, unpacked there in one go: attribute lookups are most of
-        # the wrapper's cost per step.
-        self._consts = (self._rows, self._action_start, n_actions, self._obs_start, n_states)
+        # the wrapper's cost per step. The rows are nested Python lists (indexing them is
+        # several times faster than a numpy scalar lookup); for Discrete observations
+        # without a state_fn the state is computed inline in step() from the space's start
+        # (the same rule as state_mapper's), saving a function call on every step.
+        obs_start = int(env.observation_space.start) if state_fn is None else None
+        self._consts = (table.tolist(), int(env.action_space.start), n_actions, obs_start, n_states)
 
     @property
     def reward_table(self) -> np.ndarray:
@@ -99,12 +97,18 @@ class CentroidReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return obs, info
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
-        """Step, and return ``reward[s, action]`` for the state ``s`` the action was taken in."""
+        """Step, and return ``reward[s, action]`` for the state ``s`` the action was taken in.
+
+        Raises:
+            RuntimeError: before the first ``reset``.
+            TypeError, ValueError: on an action that is not an integer of the ``Discrete``
+                action space (checked before the environment steps).
+        """
         s = self._state
         if s is None:
             raise RuntimeError("CentroidReward.step() called before reset()")
         rows, a0, n_actions, o0, n_states = self._consts
-        a = (action if type(action) is int else int(action)) - a0
+        a = (action if type(action) is int else _index(action, "action")) - a0
         if not 0 <= a < n_actions:  # a negative index would silently wrap
             raise ValueError(
                 f"action must lie in the Discrete action space [{a0}, {a0 + n_actions}), got {action!r}"
@@ -114,7 +118,7 @@ class CentroidReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
         if o0 is None:
             self._state = self._to_state(obs)
         else:
-            nxt = (obs if type(obs) is int else int(obs)) - o0
+            nxt = (obs if type(obs) is int else _index(obs, "observation")) - o0
             if not 0 <= nxt < n_states:
                 self._to_state(obs)  # raises the mapper's error naming the observation
             self._state = nxt
@@ -123,3 +127,11 @@ class CentroidReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def __repr__(self) -> str:
         S, A = self._table.shape
         return f"<CentroidReward{S}x{A}{self.env}>"
+
+
+def _index(x: Any, name: str) -> int:
+    """``x`` as an int, refusing floats and other non-integers (``int(1.7)`` would be 1)."""
+    try:
+        return operator.index(x)
+    except TypeError:
+        raise TypeError(f"{name} must be an integer of the Discrete space, got {describe(x)}") from None

@@ -104,6 +104,27 @@ def test_qlearning_bad_input():
         cg.QLearning().learn(GridWorldEnv(size=2), 0, seed=0)
     with pytest.raises(TypeError, match="Discrete action space"):
         cg.QLearning().learn(gym.make("Pendulum-v1"), 10, seed=0)
+    with pytest.raises(ValueError, match=r"learning_rate\(0\) must return"):
+        cg.QLearning(learning_rate=lambda step: float("nan")).learn(_Bandit(), 10, seed=0)
+
+
+def test_qlearning_policy_ties_go_to_the_lowest_index():
+    agent = cg.QLearning(gamma=0.0, learning_rate=1.0, epsilon_start=0.0, epsilon_end=0.0)
+    agent.q_ = np.array([[1.0, 3.0, 3.0], [2.0, 2.0, 2.0]])
+    np.testing.assert_array_equal(agent.policy(), [[0, 1, 0], [1, 0, 0]])
+
+
+class _FakeModel:
+    """Just enough of an SB3 model for sb3_policy_table: a fixed action per state."""
+
+    observation_space = gym.spaces.Discrete(3)
+    action_space = gym.spaces.Discrete(2, start=1)
+
+    def __init__(self, actions):
+        self.actions = np.asarray(actions)
+
+    def predict(self, obs, deterministic=True):
+        return self.actions[np.asarray(obs)], None
 
 
 @pytest.fixture
@@ -159,3 +180,10 @@ def test_sb3_helpers_bad_input():
         cg.train_sb3(42, env, total_timesteps=10, seed=0)
     with pytest.raises(ValueError, match="total_timesteps"):
         cg.train_sb3("dqn", env, total_timesteps=0, seed=0)
+    # Actions are columns after the space's start; one outside the space is refused
+    # (action 0 would otherwise land silently in the last column).
+    np.testing.assert_array_equal(cg.sb3_policy_table(_FakeModel([2, 1, 2])), [[0, 1], [1, 0], [0, 1]])
+    with pytest.raises(ValueError, match="outside"):
+        cg.sb3_policy_table(_FakeModel([2, 0, 1]))
+    with pytest.raises(TypeError, match="no stochastic policy"):
+        cg.sb3_policy_table(_FakeModel([1, 1, 1]), deterministic=False)

@@ -58,6 +58,9 @@ def test_bad_inputs():
         bc_transfer(chain(), np.full((4, 2), 0.5))
     with pytest.raises(ValueError, match="cost without a budget"):
         bc_transfer(chain(), np.full((4, 2), 0.5), source=chain(), cost=np.zeros((4, 2)))
+    with pytest.raises(ValueError, match=r"source and target disagree: \(S, A\) = \(4, 2\) vs \(3, 2\)"):
+        bc_transfer(cg.TabularMDP(np.full((3, 2, 3), 1 / 3), [1.0, 0, 0], 0.5), np.full((3, 2), 0.5),
+                    source=chain())
     empty = cg.Demonstrations([], [], [0, 0], 4, 2)
     with pytest.raises(ValueError, match="at least one transition"):
         bc_transfer(chain(), empty)

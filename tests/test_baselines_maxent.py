@@ -74,5 +74,9 @@ def test_bad_inputs():
         maxent_irl(mdp, cg.Demonstrations([0], [0], [0, 1], 3, 5))
     with pytest.raises(ValueError, match="must sum to 1"):
         maxent_irl(mdp, 2 * d_E)
+    with pytest.raises(ValueError, match=r"expert must have shape \(4, 5\)"):
+        maxent_irl(mdp, d_E[:3])
     with pytest.raises(ValueError, match="infeasible"):
         maxent_irl(mdp, d_E, cost=np.ones((4, 5)), budget=0.5, n_iter=1)
+    with pytest.raises(ValueError, match="maxent_irl got a budget without a cost"):
+        maxent_irl(mdp, d_E, budget=0.5, n_iter=10**9)

@@ -11,7 +11,7 @@ import pytest
 from _mdps import grid
 
 import centroid_gym as cg
-from centroid_gym.baselines import empirical_occupancy, mimic
+from centroid_gym.baselines import counts, empirical_occupancy, empirical_policy, mimic
 
 
 def boltzmann_expert(mdp: cg.TabularMDP, seed: int) -> np.ndarray:
@@ -138,3 +138,22 @@ def test_bad_inputs():
         mimic(mdp, 2 * d_E)
     with pytest.raises(ValueError, match=r"expert must have shape \(4, 5\)"):
         mimic(mdp, d_E[:3])
+
+
+def test_readers_of_demonstrations_hand_computed_and_bad_inputs():
+    demos = cg.Demonstrations([0, 1, 1, 0], [1, 0, 1, 1], [0, 3, 4], 3, 2)
+    np.testing.assert_array_equal(counts(demos), [[0.0, 2.0], [1.0, 1.0], [0.0, 0.0]])
+    policy, visited = empirical_policy(demos)
+    np.testing.assert_array_equal(policy, [[0.0, 1.0], [0.5, 0.5], [0.5, 0.5]])
+    np.testing.assert_array_equal(visited, [True, True, False])
+    for reader in (counts, empirical_policy):
+        with pytest.raises(TypeError, match="demos must be a Demonstrations"):
+            reader(np.zeros((3, 2)))
+    with pytest.raises(TypeError, match="demos must be a Demonstrations"):
+        empirical_occupancy(np.zeros((3, 2)), gamma=0.9)
+    with pytest.raises(ValueError, match=r"gamma must be in \[0, 1\), got 1.0"):
+        empirical_occupancy(demos, gamma=1.0)
+    d = np.full((4, 5), 0.05)
+    d[0, 0], d[0, 1] = -0.05, 0.15
+    with pytest.raises(ValueError, match=r"expert \(an occupancy measure\) must be non-negative"):
+        mimic(grid(2, 2), d)

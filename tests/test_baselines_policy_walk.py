@@ -96,6 +96,11 @@ def test_bad_inputs():
         policy_walk(mdp, -N, n_samples=10, rng=rng)
     with pytest.raises(TypeError, match=r"rng must be a numpy\.random\.Generator"):
         policy_walk(mdp, N, n_samples=10, rng=42)
+    # A bad constraint fails before the chain runs (a billion steps would not finish).
+    with pytest.raises(ValueError, match="policy_walk got a cost without a budget"):
+        policy_walk(mdp, N, n_samples=10**9, rng=rng, cost=np.zeros((4, 5)))
+    with pytest.raises(ValueError, match="cost must be non-negative"):
+        policy_walk(mdp, N, n_samples=10**9, rng=rng, cost=-np.ones((4, 5)), budget=1.0)
 
 
 def test_effective_sample_size_of_ar1_chains():

@@ -293,7 +293,7 @@ def test_estimators_formulas_and_never_nan_or_inf():
 
 def test_centroid_is_read_only_and_array_like():
     c = cg.exact_centroid(chain_mdp(3), np.tile([0.0, 1.0], (3, 1)), model="opt")
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="read-only"):
         c.reward[0, 0] = 5.0
     np.testing.assert_array_equal(np.asarray(c), c.reward)
     assert "opt" in repr(c)
@@ -350,6 +350,8 @@ def test_sample_bound_constants():
     assert cg.sample_bound(mdp, right, model="opt", horizon=4, delta=0.1) == math.ceil(math.log(4 / 0.1))
     with pytest.raises(ValueError, match="horizon"):
         cg.sample_bound(mdp, right, model="opt", horizon=3, delta=0.1)
+    with pytest.raises(ValueError, match=r"policy must be deterministic.*sample OPT.*state 0"):
+        cg.sample_bound(mdp, np.full((4, 2), 0.5), model="opt", horizon=4, delta=0.1)
     half = np.full((4, 2), 0.5)
     p = cg.visit_probability(mdp, half, horizon=6).min()
     SA, d, e = 8, 0.05, 0.5

@@ -90,6 +90,11 @@ def test_bench_runs_a_benchmark_script(tmp_path):
         (["collect", "centroid_gym/GridWorld-v0", "--policy", "nope.npy", "--out", "d.npz"], "--policy"),
         (["transfer", "--source", "centroid_gym/GridWorld-v0"], "--scenario"),
         (["collect", "centroid_gym/GridWorld-v0", "--episodes", "0", "--out", "d.npz"], "n_episodes"),
+        (["transfer", "--scenario", "opt-reversed", "--seeds", "0"], "--seeds"),
+        (["transfer", "--scenario", "opt-reversed", "--source", "FrozenLake-v1", "--budget", "0"],
+         "--source, --budget"),
+        (["transfer", "--source", "FrozenLake-v1", "--target", "FrozenLake-v1", "--model", "opt",
+          "--episodes", "0"], "n_episodes"),
     ],
 )
 def test_errors_are_one_line_and_exit_1(tmp_path, monkeypatch, capsys, argv, needle):

@@ -396,6 +396,8 @@ def test_minari_foreign_datasets(minari_dir: Path) -> None:
     assert d.states.tolist() == [0, 3] and d.final_states.tolist() == [2] and d.terminated.tolist() == [True]
     with pytest.raises(ValueError, match="states must lie"):
         cg.Demonstrations.from_minari("foreign/onehot-v0", state_fn=lambda env, obs: 7, n_states=4)
+    with pytest.raises(TypeError, match="state_fn must return integer"):  # not truncated to 0
+        cg.Demonstrations.from_minari("foreign/onehot-v0", state_fn=lambda env, obs: 0.5, n_states=4)
 
 
 def test_module_names_are_public() -> None:

@@ -102,9 +102,15 @@ def _table_without_times(rows: list[dict]) -> list[tuple]:
 def test_same_seed_gives_identical_benchmark_tables():
     scenario = scenarios.get_scenario("opt-reversed")
     methods = ["centroid-opt", "centroid-birl", "mimic", "bc", "best-case", "oracle"]
-    runs = [scenarios.run_scenario(scenario, seed=4, methods=methods, n_feasible=20) for _ in range(2)]
+    runs = [scenarios.run_scenario(scenario, seed=s, methods=methods, n_feasible=20) for s in (4, 4, 5)]
     tables = [_table_without_times(scenarios.summarize([r])) for r in runs]
     assert tables[0] == tables[1]
+    # The seed reaches the random draws: another seed gives another table (the OPT
+    # expert's demonstrations on the deterministic grid are the same for every seed,
+    # the feasible rewards scoring them are not).
+    assert tables[0] != tables[2]
+    expected = [[r.expected_suboptimality for r in run.results] for run in runs]
+    assert expected[0] == expected[1] and expected[0] != expected[2]
     # The theory report's tables (brute-force Monte Carlo) are a function of the seed too.
     vt = _verify_theory()
     reports = []

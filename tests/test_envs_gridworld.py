@@ -180,3 +180,20 @@ def test_step_rejects_an_invalid_action():
     env.reset(seed=0)
     with pytest.raises(ValueError, match="action"):
         env.step(5)
+
+
+@pytest.mark.parametrize(
+    ("corrupt", "match"),
+    [
+        (lambda env: env._next_list[0].__setitem__(RIGHT, 2), r"\(s, a\) = \(0, 1\) landed in 2"),
+        (lambda env: env._reward_list[3].__setitem__(STAY, 5.0), r"\(s, a\) = \(3, 4\): reward 5.0"),
+        (lambda env: env._cost_list.__setitem__(4, 1.0), r"\(s, a\) = \(4, 0\): cost 1.0"),
+    ],
+    ids=["successor", "reward", "cost"],
+)
+def test_the_check_catches_steps_that_leave_the_deterministic_model(corrupt, match):
+    # The steps read these lists; the model reads the arrays: corrupt the steps only.
+    env = GridWorldEnv(size=3)
+    corrupt(env)
+    with pytest.raises(AssertionError, match=match):
+        ce.check_tabular_model(env)

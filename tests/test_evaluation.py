@@ -143,6 +143,53 @@ def test_bad_input_names_the_argument():
         expected_suboptimality(mdp, np.ones((4, 2)), np.zeros((3, 4, 2)))
     with pytest.raises(ValueError, match="same states"):
         occupancy_l1(mdp, np.full((4, 2), 0.5), line(3), np.full((3, 2), 0.5))
+    # A budget without a cost (or the reverse) is refused, not ignored.
+    half, r = np.full((4, 2), 0.5), np.eye(4, 2)
+    with pytest.raises(ValueError, match="budget without a cost"):
+        normalized_suboptimality(mdp, half, r, budget=0.0)
+    with pytest.raises(ValueError, match="cost without a budget"):
+        expected_suboptimality(mdp, half, np.stack([r, -r, r]), cost=np.ones((4, 2)))
+    with pytest.raises(ValueError, match="oracle_policy"):
+        normalized_suboptimality(mdp, half, r, oracle_policy=np.ones((4, 2)))
+    # A NaN budget would otherwise report no violation.
+    with pytest.raises(ValueError, match="budget must be a finite number"):
+        constraint_violation(mdp, half, np.ones((4, 2)), float("nan"))
+
+
+def test_oracle_policy_sets_the_reference():
+    # Scored against the given "oracle" (here a non-optimal policy), not a planned one.
+    mdp = two_arms(0.5)
+    r = np.array([[1.0, 3.0]])
+    ref = np.array([[0.25, 0.75]])  # V = 5 against V(unif) = 4
+    assert normalized_suboptimality(mdp, np.array([[1.0, 0.0]]), r, oracle_policy=ref) == pytest.approx(3.0)
+    assert normalized_suboptimality(mdp, np.array([[0.0, 1.0]]), r, oracle_policy=ref) == pytest.approx(-1.0)
+
+
+def test_summarize_and_markdown_table():
+    from centroid_gym.scenarios import MethodResult, ScenarioRun, get_scenario, markdown_table, summarize
+
+    sc = get_scenario("opt-reversed")
+
+    def run(seed: int, subopt: float, hyper: float) -> ScenarioRun:
+        res = [
+            MethodResult(m, 0.7, seed, subopt + k, 0.5, 0.01, hyper, 1.0 + seed, 0.0, 0.1, np.zeros((1, 1)))
+            for k, m in enumerate(["a", "b"])
+        ]
+        return ScenarioRun(sc, seed, None, np.zeros((1, 1)), {}, tuple(res))
+
+    rows = summarize([run(0, 0.2, float("nan")), run(1, 0.4, float("nan"))])
+    assert [(r["method"], r["seeds"]) for r in rows] == [("a", 2), ("b", 2)]
+    assert rows[0]["suboptimality"] == pytest.approx(0.3)
+    assert rows[0]["suboptimality_std"] == pytest.approx(0.1)
+    assert rows[1]["suboptimality"] == pytest.approx(1.3)
+    assert rows[0]["occupancy_l1"] == pytest.approx(1.5) and rows[0]["expected_suboptimality_std"] == 0.0
+    assert np.isnan(rows[0]["hypercube_suboptimality"])
+    table = markdown_table(rows)
+    lines = table.splitlines()
+    # The hypercube column, measured by no row, is left out; the std shows when non-zero.
+    assert "hypercube" not in lines[0] and len(lines) == 4
+    assert lines[2].split("|")[1:5] == [" opt-reversed ", " 0.7 ", " a ", " 0.300 ± 0.100 "]
+    assert " 0.500 " in lines[2].split("|")
 
 
 def test_scenario_scores_end_to_end():
@@ -180,3 +227,14 @@ def test_scenario_scores_end_to_end():
         np.testing.assert_array_equal(a.policy, b.policy)
     with pytest.raises(ValueError, match="methods"):
         run_scenario(sc, methods=["nope"])
+    with pytest.raises(TypeError, match="methods must be a sequence"):
+        run_scenario(sc, methods="bc")
+    with pytest.raises(ValueError, match="maxent_iter"):
+        run_scenario(sc, maxent_iter=0)
+    # Discounts and budget are refused when the scenario is made, before any work.
+    with pytest.raises(ValueError, match=r"target_gammas\[1\] must be in \[0, 1\), got 1.0"):
+        sc.with_options(target_gammas=(0.5, 1.0))
+    with pytest.raises(TypeError, match="gamma must be a number"):
+        sc.with_options(gamma="0.9")
+    with pytest.raises(ValueError, match="budget must be a finite number >= 0"):
+        sc.with_options(budget=float("nan"))

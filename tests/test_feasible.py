@@ -152,3 +152,50 @@ def test_mean_of_mce_draws_is_the_centroid_and_sparse_equals_dense():
         b = sample_feasible_rewards(sparse, pi if model == "birl" else goal_expert(mdp, 5), model=model, n=3,
                                     rng=np.random.default_rng(11))
         np.testing.assert_allclose(a, b, atol=1e-12)
+
+
+def test_value_box_is_scaled_by_k_pi_of_each_draws_own_completion():
+    """Eq. our sets of rewards: |V| <= C1 k_pi, k_pi = |det W_{p,pi}|^(-1/S) for the
+    optimal policy of that draw (off the support, the completion the draw picked)."""
+    mdp = grid(3, 4, gamma=0.8)
+    pi = goal_expert(mdp, goal=6)
+    assert not cg.support(mdp, pi).all()
+    kw = dict(model="opt", n=25, value_bound=1.0, advantage_bound=0.5)
+    scaled = sample_feasible_rewards(mdp, pi, rng=np.random.default_rng(12), **kw)
+    plain = sample_feasible_rewards(mdp, pi, rng=np.random.default_rng(12), scale_by_det=False, **kw)
+    P = mdp.dense_transitions()
+    ratios = []
+    for r_scaled, r_plain in zip(scaled, plain, strict=True):
+        V_s, Q = cg.value_iteration(mdp, r_scaled, tol=1e-12)
+        V_p, _ = cg.value_iteration(mdp, r_plain, tol=1e-12)
+        opt = cg.greedy_policy(Q)
+        k = abs(np.linalg.det(np.eye(12) - 0.8 * np.einsum("sa,sat->st", opt, P))) ** (-1 / 12)
+        np.testing.assert_allclose(V_s, k * V_p, rtol=1e-7, atol=1e-9)
+        ratios.append(k)
+    assert np.ptp(ratios) > 1e-3  # the draws' completions differ, and so do their k_pi
+
+
+def test_default_bounds_closed_forms_and_bad_inputs():
+    g, A, lam = 0.5, 4, 2.0
+    assert default_bounds("opt", gamma=g, n_actions=A) == pytest.approx((3.0, 3.0))
+    c = (2 + lam * np.log(A)) / (1 - g)
+    assert default_bounds("mce", gamma=g, n_actions=A, temperature=lam) == pytest.approx((c, c))
+    assert default_bounds("birl", gamma=g, n_actions=A, temperature=lam) == pytest.approx((2.0, 2.0))
+    with pytest.raises(ValueError, match=r"gamma must be in \[0, 1\), got 1.0"):
+        default_bounds("opt", gamma=1.0, n_actions=A)
+    with pytest.raises(ValueError, match="n_actions must be an integer >= 1"):
+        default_bounds("mce", gamma=g, n_actions=0)
+    with pytest.raises(ValueError, match="temperature must be a finite number > 0"):
+        default_bounds("mce", gamma=g, n_actions=A, temperature=float("nan"))
+
+
+def test_bad_mdp_and_support_mask():
+    mdp = grid(2, 2)
+    pi = goal_expert(mdp, goal=3)
+    rng = np.random.default_rng(0)
+    with pytest.raises(TypeError, match="mdp must be a TabularMDP"):
+        sample_feasible_rewards(mdp.dense_transitions(), pi, model="opt", n=1, rng=rng)
+    with pytest.raises(ValueError, match=r"support_mask must be a bool array of shape \(4,\)"):
+        sample_feasible_rewards(mdp, pi, model="opt", n=1, rng=rng, support_mask=np.ones(4))
+    with pytest.raises(ValueError, match="value_bound must be a finite number > 0"):
+        sample_feasible_rewards(mdp, pi, model="opt", n=1, rng=rng, value_bound=0.0)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from matplotlib.figure import Figure
 from matplotlib.image import imread
 
 import centroid_gym as cg
@@ -75,6 +76,31 @@ def test_probability_sets_arrow_size(tmp_path):
     assert ink[0] != ink[1]
 
 
+def test_arrow_length_and_dot_area_are_proportional_to_probability():
+    from matplotlib.collections import PathCollection
+    from matplotlib.quiver import Quiver
+
+    fig = Figure()
+    ax = fig.subplots()
+    # 2 x 2 grid: state 1 (row 0, col 1) goes left w.p. 0.6 and stays w.p. 0.4; state 2
+    # (row 1, col 0) goes up for sure; states 0 and 3 move right with probability 1e-4
+    # (below the drawing threshold) and down otherwise.
+    pi = np.zeros((4, 5))
+    pi[1, [0, 4]] = 0.6, 0.4
+    pi[2, 2] = 1.0
+    pi[[0, 3], 1], pi[[0, 3], 3] = 1e-4, 1 - 1e-4
+    draw_policy(ax, pi, shape=(2, 2))
+    (quiver,) = [c for c in ax.collections if isinstance(c, Quiver)]
+    arrows = sorted(zip(quiver.X, quiver.Y, quiver.U, quiver.V, strict=True))
+    # (x = col, y = row, dx, d_row): left of length 0.6 * L, up of L, two downs of ~L.
+    L = 0.42
+    expected = [(0, 0, 0, (1 - 1e-4) * L), (0, 1, 0, -L), (1, 0, -0.6 * L, 0), (1, 1, 0, (1 - 1e-4) * L)]
+    np.testing.assert_allclose(np.array(arrows, dtype=float), np.array(expected, dtype=float), atol=1e-12)
+    (dots,) = [c for c in ax.collections if isinstance(c, PathCollection)]
+    np.testing.assert_allclose(dots.get_offsets(), [[1, 0]])
+    np.testing.assert_allclose(dots.get_sizes(), [60.0 * 0.4])
+
+
 def test_start_red_forbidden_brown_and_occupancy_shading(tmp_path):
     mdp = grid_mdp()
     reward = np.zeros((25, 5))
@@ -133,6 +159,8 @@ def test_bad_input_names_the_argument():
         draw_policy(ax, np.ones((4, 5)), shape=(2, 2))
     with pytest.raises(ValueError, match="forbidden"):
         draw_policy(ax, np.full((4, 5), 0.2), shape=(2, 2), forbidden=np.zeros(3, dtype=bool))
+    with pytest.raises(ValueError, match="start must be finite"):
+        draw_policy(ax, np.full((4, 5), 0.2), shape=(2, 2), start=np.array([1.0, np.nan, 0.0, 0.0]))
     with pytest.raises(ValueError, match="occupancy"):
         draw_policy(ax, np.full((4, 5), 0.2), shape=(2, 2), occupancy=np.ones(5))
     with pytest.raises(ValueError, match="panels"):

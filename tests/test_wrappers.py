@@ -135,3 +135,13 @@ def test_bad_input():
     for bad in (-1, 4):  # -1 would otherwise index the last column silently
         with pytest.raises(ValueError, match=r"action must lie in .*\[0, 4\)"):
             w.step(bad)
+    with pytest.raises(TypeError, match="action must be an integer"):
+        w.step(1.7)  # int() would silently take action 1
+
+
+def test_callers_array_is_neither_frozen_nor_shared():
+    table = _table()
+    w = cg.CentroidReward(gym.make("FrozenLake-v1"), table)
+    assert table.flags.writeable and not w.reward_table.flags.writeable
+    table[0, 0] = 99.0  # a later write by the caller does not change the wrapper's reward
+    assert w.reward_table[0, 0] != 99.0

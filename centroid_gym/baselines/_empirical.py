@@ -12,11 +12,20 @@ from typing import Any
 
 import numpy as np
 
-from centroid_gym._checks import describe
+from centroid_gym._checks import as_float_array, check_probability_rows, describe
 from centroid_gym.data import Demonstrations
-from centroid_gym.mdp import TabularMDP, check_mdp
+from centroid_gym.lp import cost_constraint
+from centroid_gym.mdp import TabularMDP, _check_gamma, check_mdp
 
-__all__ = ["check_demonstrations", "check_source_target", "counts", "empirical_occupancy", "empirical_policy"]
+__all__ = [
+    "check_cost_budget",
+    "check_demonstrations",
+    "check_occupancy",
+    "check_source_target",
+    "counts",
+    "empirical_occupancy",
+    "empirical_policy",
+]
 
 
 def check_demonstrations(demos: Any, mdp: TabularMDP, *, name: str = "demonstrations") -> Demonstrations:
@@ -33,6 +42,34 @@ def check_demonstrations(demos: Any, mdp: TabularMDP, *, name: str = "demonstrat
     return demos
 
 
+def check_cost_budget(
+    target: TabularMDP, cost: Any, budget: Any, *, caller: str
+) -> tuple[np.ndarray, float] | None:
+    """Check an optional cost constraint of ``target`` before any work is done: both
+    ``cost`` and ``budget`` or neither. Returns the LP row ``(a_ub (S*A,), b_ub)`` of
+    :func:`centroid_gym.lp.cost_constraint`, or ``None`` without a cost."""
+    if (cost is None) != (budget is None):
+        given, missing = ("cost", "budget") if budget is None else ("budget", "cost")
+        raise ValueError(
+            f"{caller} got a {given} without a {missing}: pass both cost= and budget=, or neither"
+        )
+    return None if cost is None else cost_constraint(target, cost, budget)
+
+
+def check_occupancy(expert: Any, mdp: TabularMDP, *, name: str = "expert") -> np.ndarray:
+    """``expert`` as an ``(S, A)`` occupancy measure of ``mdp``'s shape: finite,
+    non-negative, summing to 1."""
+    d = as_float_array(expert, name=name, shape=(mdp.n_states, mdp.n_actions))
+    check_probability_rows(d.reshape(1, -1), name=f"{name} (an occupancy measure)", what="array")
+    return d
+
+
+def _check_type(demos: Any) -> Demonstrations:
+    if not isinstance(demos, Demonstrations):
+        raise TypeError(f"demos must be a Demonstrations, got {describe(demos)}")
+    return demos
+
+
 def check_source_target(source: Any, target: Any) -> None:
     """Check that ``source`` and ``target`` are :class:`TabularMDP` with the same ``(S, A)``."""
     check_mdp(source, name="source")
@@ -46,6 +83,7 @@ def check_source_target(source: Any, target: Any) -> None:
 
 def counts(demos: Demonstrations) -> np.ndarray:
     """``N(s, a)``: every occurrence of each pair, ``(S, A)`` float64 (one bincount)."""
+    demos = _check_type(demos)
     S, A = demos.n_states, demos.n_actions
     flat = demos.states * A + demos.actions
     return np.bincount(flat, minlength=S * A).reshape(S, A).astype(np.float64)
@@ -80,13 +118,10 @@ def empirical_occupancy(demos: Demonstrations, *, gamma: float) -> np.ndarray:
         demos: the demonstrations (at least one transition).
         gamma: the discount of the MDP the expert acted in, in ``[0, 1)``.
     """
-    if isinstance(gamma, bool) or not isinstance(gamma, int | float | np.integer | np.floating):
-        raise TypeError(f"gamma must be a float in [0, 1), got {describe(gamma)}")
-    if not 0.0 <= float(gamma) < 1.0:
-        raise ValueError(f"gamma must be in [0, 1), got {gamma!r}")
+    g = _check_gamma(gamma)
+    demos = _check_type(demos)
     if demos.n_transitions == 0:
         raise ValueError(f"demonstrations must hold at least one transition, got {demos!r}")
-    g = float(gamma)
     S, A = demos.n_states, demos.n_actions
     t = np.arange(demos.n_transitions) - np.repeat(demos.episode_starts[:-1], demos.episode_lengths)
     weights = g ** t.astype(np.float64)

@@ -13,9 +13,13 @@ from typing import Any
 import numpy as np
 
 from centroid_gym._checks import check_policy, describe
-from centroid_gym.baselines._empirical import check_demonstrations, empirical_policy
+from centroid_gym.baselines._empirical import (
+    check_cost_budget,
+    check_demonstrations,
+    check_source_target,
+    empirical_policy,
+)
 from centroid_gym.data import Demonstrations
-from centroid_gym.lp import cost_constraint
 from centroid_gym.mdp import TabularMDP, check_mdp
 from centroid_gym.planning import occupancy, support
 
@@ -63,11 +67,7 @@ def bc_transfer(
         :class:`BCResult`.
     """
     check_mdp(target, name="target")
-    if (cost is None) != (budget is None):
-        given, missing = ("cost", "budget") if budget is None else ("budget", "cost")
-        raise ValueError(
-            f"bc_transfer got a {given} without a {missing}: pass both cost= and budget=, or neither"
-        )
+    row = check_cost_budget(target, cost, budget, caller="bc_transfer")
     S, A = target.n_states, target.n_actions
     if isinstance(expert, Demonstrations):
         policy, on = empirical_policy(check_demonstrations(expert, target, name="expert"))
@@ -77,16 +77,13 @@ def bc_transfer(
                 f"source must be the TabularMDP the expert acted in (to find its support), got "
                 f"{describe(source)}"
             )
-        if (source.n_states, source.n_actions) != (S, A):
-            raise ValueError(
-                f"source and target disagree: (S, A) = ({source.n_states}, {source.n_actions}) vs ({S}, {A})"
-            )
+        check_source_target(source, target)
         pi = check_policy(expert, S, A, name="expert")
         on = support(source, pi)
         policy = np.where(on[:, None], pi, 1.0 / A)
     expected_cost = within = None
-    if cost is not None:
-        a_c, b_c = cost_constraint(target, cost, budget)
+    if row is not None:
+        a_c, b_c = row
         expected_cost = float(occupancy(target, policy).ravel() @ a_c) / (1.0 - target.gamma)
         k = b_c / (1.0 - target.gamma)  # the budget, as cost_constraint checked it
         within = bool(expected_cost <= k + BUDGET_RTOL * max(1.0, k))

@@ -25,14 +25,14 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
-from centroid_gym._checks import (
-    as_float_array,
-    check_int,
-    check_positive,
-    check_probability_rows,
-    check_reward,
+from centroid_gym._checks import check_int, check_positive, check_reward
+from centroid_gym.baselines._empirical import (
+    check_cost_budget,
+    check_demonstrations,
+    check_occupancy,
+    check_source_target,
+    empirical_occupancy,
 )
-from centroid_gym.baselines._empirical import check_demonstrations, check_source_target, empirical_occupancy
 from centroid_gym.data import Demonstrations
 from centroid_gym.mdp import TabularMDP
 from centroid_gym.planning import (
@@ -72,9 +72,7 @@ class MaxEntResult:
 def _expert_occupancy(expert: Any, mdp: TabularMDP) -> np.ndarray:
     if isinstance(expert, Demonstrations):
         return empirical_occupancy(check_demonstrations(expert, mdp, name="expert"), gamma=mdp.gamma)
-    d = as_float_array(expert, name="expert", shape=(mdp.n_states, mdp.n_actions))
-    check_probability_rows(d.reshape(1, -1), name="expert (an occupancy measure)", what="array")
-    return d
+    return check_occupancy(expert, mdp)
 
 
 class _SoftSolver:
@@ -171,6 +169,7 @@ def maxent_irl(
     """
     target = source if target is None else target
     check_source_target(source, target)
+    check_cost_budget(target, cost, budget, caller="maxent_irl")  # before the gradient steps
     S, A = source.n_states, source.n_actions
     lam = check_positive(temperature, name="temperature")
     lr = check_positive(learning_rate, name="learning_rate")

@@ -22,11 +22,14 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from centroid_gym._checks import as_float_array, check_probability_rows
-from centroid_gym.baselines._empirical import check_demonstrations, empirical_occupancy
+from centroid_gym.baselines._empirical import (
+    check_cost_budget,
+    check_demonstrations,
+    check_occupancy,
+    empirical_occupancy,
+)
 from centroid_gym.data import Demonstrations
 from centroid_gym.lp import (
-    cost_constraint,
     flow_constraints,
     min_expected_cost,
     policy_from_occupancy,
@@ -54,7 +57,6 @@ class MimicResult:
 
 
 def _check_expert_occupancy(expert: Any, target: TabularMDP, gamma: float | None) -> np.ndarray:
-    S, A = target.n_states, target.n_actions
     if isinstance(expert, Demonstrations):
         demos = check_demonstrations(expert, target, name="expert")
         if gamma is None:
@@ -65,9 +67,7 @@ def _check_expert_occupancy(expert: Any, target: TabularMDP, gamma: float | None
         return empirical_occupancy(demos, gamma=gamma)
     if gamma is not None:
         raise ValueError("gamma is used only with Demonstrations; an occupancy array is already discounted")
-    d = as_float_array(expert, name="expert", shape=(S, A))
-    check_probability_rows(d.reshape(1, -1), name="expert (an occupancy measure)", what="array")
-    return d
+    return check_occupancy(expert, target)
 
 
 def mimic(
@@ -101,9 +101,7 @@ def mimic(
             reverse), or a budget no policy meets (giving the smallest reachable cost).
     """
     check_mdp(target, name="target")
-    if (cost is None) != (budget is None):
-        given, missing = ("cost", "budget") if budget is None else ("budget", "cost")
-        raise ValueError(f"mimic got a {given} without a {missing}: pass both cost= and budget=, or neither")
+    row = check_cost_budget(target, cost, budget, caller="mimic")
     d_E = _check_expert_occupancy(expert, target, gamma).ravel()
     SA = d_E.size
     A_flow, b_flow = flow_constraints(target)
@@ -115,8 +113,8 @@ def mimic(
     eye_t = sp.eye_array(k, format="csr")
     rows = [sp.hstack([pick, -eye_t]), sp.hstack([-pick, -eye_t])]
     b_ub = [d_E[K], -d_E[K]]
-    if cost is not None:
-        a_c, b_c = cost_constraint(target, cost, budget)
+    if row is not None:
+        a_c, b_c = row
         rows.append(sp.csr_array(np.concatenate([a_c, np.zeros(k)])[None, :]))
         b_ub.append(np.array([b_c]))
     A_ub = sp.vstack(rows, format="csr")

@@ -30,7 +30,12 @@ from typing import Any
 import numpy as np
 
 from centroid_gym._checks import as_float_array, check_int, check_positive
-from centroid_gym.baselines._empirical import check_demonstrations, check_source_target, counts
+from centroid_gym.baselines._empirical import (
+    check_cost_budget,
+    check_demonstrations,
+    check_source_target,
+    counts,
+)
 from centroid_gym.data import Demonstrations
 from centroid_gym.feasible import _check_rng
 from centroid_gym.mdp import TabularMDP
@@ -263,6 +268,7 @@ def policy_walk(
     """
     target = source if target is None else target
     check_source_target(source, target)
+    check_cost_budget(target, cost, budget, caller="policy_walk")  # before the chain runs
     S, A = source.n_states, source.n_actions
     if S > MAX_STATES:
         raise ValueError(f"policy_walk stores a dense (S, S) matrix: S must be <= {MAX_STATES}, got {S}")

@@ -27,6 +27,13 @@ def _discrete_n(space: gym.Space, *, name: str) -> int:
     return int(space.n)
 
 
+def _set_state_below(env: gym.Env, state: int) -> None:
+    setter = find_state_setter(env)
+    if setter is None:
+        raise TypeError(f"{type(env.unwrapped).__name__} has no set_state(state)")
+    setter(state)
+
+
 def _check_permutation(perm: Any, n_actions: int) -> np.ndarray:
     if perm is None:
         return np.arange(n_actions, dtype=np.int64)
@@ -160,10 +167,7 @@ class DynamicsShift(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructor
 
     def set_state(self, state: int) -> None:
         """Put the environment below in ``state``."""
-        setter = find_state_setter(self.env)
-        if setter is None:
-            raise TypeError(f"{type(self.env.unwrapped).__name__} has no set_state(state)")
-        setter(state)
+        _set_state_below(self.env, state)
 
 
 class CostConstraint(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs):
@@ -245,8 +249,5 @@ class CostConstraint(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructo
 
     def set_state(self, state: int) -> None:
         """Put the environment below in ``state``."""
-        setter = find_state_setter(self.env)
-        if setter is None:
-            raise TypeError(f"{type(self.env.unwrapped).__name__} has no set_state(state)")
-        setter(state)
+        _set_state_below(self.env, state)
         self._state = int(state)
