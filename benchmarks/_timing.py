@@ -1,7 +1,8 @@
 """Small helpers shared by the benchmarks: timing, peak memory, result files.
 
-Only the standard library at import time (matplotlib is imported when a figure is
-saved), so a benchmark can also run this module under another interpreter.
+Only the standard library at import time (matplotlib and the library's file writer are
+imported when a file is saved), so a benchmark can also run this module under another
+interpreter.
 
     seconds, result = median_time(lambda: solve(mdp), repeats=5)
     episodes = step_loop(env, actions)  # the raw stepping a wrapper's overhead is timed on
@@ -113,16 +114,10 @@ def run_child(
 
 def write_text(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` whole: a temporary file beside it, then ``os.replace``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    from centroid_gym._io import atomic_open  # not at import time: children run elsewhere
+
+    with atomic_open(path, "w") as fh:
+        fh.write(text)
 
 
 def format_table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
@@ -149,16 +144,10 @@ def write_markdown(path: Path, sections: Sequence[tuple[str, str]], *, title: st
 
 def save_figure(fig: Any, path: Path) -> None:
     """Save a matplotlib figure as PNG, whole (temporary file, then ``os.replace``)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".png")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, format="png", dpi=120, bbox_inches="tight")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    from centroid_gym._io import atomic_open
+
+    with atomic_open(path, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=120, bbox_inches="tight")
 
 
 def fmt_seconds(seconds: float | None) -> str:

@@ -12,7 +12,6 @@ import json
 import os
 import subprocess
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -20,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from centroid_gym._io import atomic_open
 from centroid_gym.behavior import MODELS
 
 __all__ = ["main"]
@@ -57,19 +57,8 @@ def _make(env_id: str, kwargs: dict[str, Any], minigrid: bool) -> Any:
 
 
 def _atomic_write(path: str | os.PathLike[str], write: Callable[[Any], None], mode: str = "w") -> None:
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
-    try:
-        with os.fdopen(fd, mode) as fh:
-            write(fh)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_open(path, mode) as fh:
+        write(fh)
 
 
 def _progress(total: int, desc: str) -> Any:

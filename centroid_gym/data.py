@@ -9,11 +9,9 @@ converts to and from Minari datasets.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import os
-import tempfile
 import warnings
 import zipfile
 from collections.abc import Iterator, Sequence
@@ -24,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from centroid_gym._checks import check_int, describe
+from centroid_gym._io import atomic_open
 
 __all__ = ["DatasetError", "Demonstrations"]
 
@@ -385,22 +384,12 @@ class Demonstrations:
         # hides a member is caught.
         header["members"] = sorted(f"{name}.npy" for name in arrays)
         method = zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED
-        folder = os.path.dirname(os.path.abspath(path))
-        fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".npz", dir=folder)
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                with zipfile.ZipFile(fh, "w", compression=method, allowZip64=True) as zf:
-                    _write_member(zf, "header.json", json.dumps(header).encode("utf-8"), method)
-                    for name, arr in arrays.items():
-                        with zf.open(_zip_info(f"{name}.npy", method), "w", force_zip64=True) as member:
-                            np.lib.format.write_array(member, arr, version=(1, 0), allow_pickle=False)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
-            raise
+        with atomic_open(path, "wb", fsync=True) as fh:
+            with zipfile.ZipFile(fh, "w", compression=method, allowZip64=True) as zf:
+                _write_member(zf, "header.json", json.dumps(header).encode("utf-8"), method)
+                for name, arr in arrays.items():
+                    with zf.open(_zip_info(f"{name}.npy", method), "w", force_zip64=True) as member:
+                        np.lib.format.write_array(member, arr, version=(1, 0), allow_pickle=False)
 
     @staticmethod
     def load(path: str | os.PathLike) -> Demonstrations:

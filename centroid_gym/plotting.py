@@ -14,7 +14,6 @@ are made with :class:`matplotlib.figure.Figure` and an Agg canvas, not through
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -26,6 +25,7 @@ from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 
 from centroid_gym._checks import as_float_array, check_int, check_policy, describe
+from centroid_gym._io import atomic_open
 
 __all__ = [
     "CLIFFWALKING_DIRECTIONS",
@@ -192,18 +192,9 @@ def save_figure(fig: Figure, path: str | os.PathLike[str], *, dpi: int = 110) ->
     """Write ``fig`` as a PNG to ``path`` whole (temporary file, then ``os.replace``);
     a pyplot figure is closed afterwards. Returns the path."""
     path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".png", dir=folder)
     try:
-        with os.fdopen(fd, "wb") as fh:
+        with atomic_open(path, "wb") as fh:
             fig.savefig(fh, format="png", dpi=dpi, bbox_inches="tight")
-        os.chmod(tmp, 0o644)  # mkstemp makes the file private; a figure is not
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     finally:
         if fig.canvas.manager is not None:  # made by pyplot: release it
             import matplotlib.pyplot as plt

@@ -402,3 +402,16 @@ def test_minari_foreign_datasets(minari_dir: Path) -> None:
 
 def test_module_names_are_public() -> None:
     assert cg.Demonstrations is data_mod.Demonstrations and cg.DatasetError is data_mod.DatasetError
+
+
+def test_atomic_open_leaves_the_old_file_when_the_write_fails(tmp_path):
+    from centroid_gym._io import atomic_open
+
+    target = tmp_path / "out.txt"
+    with atomic_open(target, "w") as fh:
+        fh.write("first")
+    with pytest.raises(RuntimeError), atomic_open(target, "w") as fh:
+        fh.write("half")
+        raise RuntimeError("interrupted")
+    assert target.read_text() == "first"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.txt"]  # no temporary left
