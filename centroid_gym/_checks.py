@@ -94,3 +94,22 @@ def check_choice(value: Any, choices: tuple[str, ...], *, name: str) -> str:
     if not isinstance(value, str) or value.lower() not in choices:
         raise ValueError(f"{name} must be one of {', '.join(map(repr, choices))}, got {value!r}")
     return value.lower()
+
+
+def check_gamma(gamma: Any, *, name: str = "gamma") -> float:
+    """``gamma`` as a float discount in ``[0, 1)``."""
+    if isinstance(gamma, bool) or not isinstance(gamma, int | float | np.integer | np.floating):
+        raise TypeError(f"{name} must be a float in [0, 1), got {describe(gamma)}")
+    g = float(gamma)
+    if not 0.0 <= g < 1.0:
+        raise ValueError(f"{name} must be in [0, 1), got {gamma!r}")
+    return g
+
+
+def check_rng(rng: Any, *, name: str = "rng") -> np.random.Generator:
+    """``rng`` itself, after checking that it is a ``numpy.random.Generator``."""
+    if not isinstance(rng, np.random.Generator):
+        raise TypeError(
+            f"{name} must be a numpy.random.Generator (np.random.default_rng(seed)), got {describe(rng)}"
+        )
+    return rng

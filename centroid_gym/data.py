@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from centroid_gym._checks import check_int, describe
+from centroid_gym._checks import check_int, check_rng, describe
 from centroid_gym._io import atomic_open
 
 __all__ = ["DatasetError", "Demonstrations"]
@@ -340,8 +340,7 @@ class Demonstrations:
         n = check_int(n_episodes, name="n_episodes", minimum=0)
         if n > len(self):
             raise ValueError(f"n_episodes must be at most the number of episodes ({len(self)}), got {n}")
-        if not isinstance(rng, np.random.Generator):
-            raise TypeError(f"rng must be a numpy.random.Generator, got {describe(rng)}")
+        check_rng(rng)
         return self.select(np.sort(rng.choice(len(self), size=n, replace=False)))
 
     # -- files -------------------------------------------------------------------------

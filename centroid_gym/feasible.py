@@ -37,27 +37,21 @@ from scipy.sparse.linalg import splu
 
 from centroid_gym._checks import (
     check_choice,
+    check_gamma,
     check_int,
     check_policy,
     check_positive,
+    check_rng,
     describe,
 )
-from centroid_gym.mdp import TabularMDP, _check_gamma, check_mdp
+from centroid_gym.behavior import MODELS
+from centroid_gym.mdp import TabularMDP, check_mdp
 from centroid_gym.planning import policy_transitions, support
 
 __all__ = ["default_bounds", "sample_feasible_rewards", "sample_hypercube_rewards"]
 
-MODELS = ("opt", "mce", "birl")
 #: Above this many states, ``log|det W_{p,pi}|`` comes from a sparse LU factorisation.
 DENSE_DET_MAX_STATES = 3000
-
-
-def _check_rng(rng: Any) -> np.random.Generator:
-    if not isinstance(rng, np.random.Generator):
-        raise TypeError(
-            f"rng must be a numpy.random.Generator (np.random.default_rng(seed)), got {describe(rng)}"
-        )
-    return rng
 
 
 def default_bounds(
@@ -71,7 +65,7 @@ def default_bounds(
     (``lambda``, MCE only) ``> 0``.
     """
     model = check_choice(model, MODELS, name="model")
-    gamma = _check_gamma(gamma)
+    gamma = check_gamma(gamma)
     n_actions = check_int(n_actions, name="n_actions", minimum=1)
     temperature = check_positive(temperature, name="temperature")
     if model == "opt":
@@ -159,7 +153,7 @@ def sample_feasible_rewards(
     model = check_choice(model, MODELS, name="model")
     check_mdp(mdp)
     n = check_int(n, name="n", minimum=1)
-    rng = _check_rng(rng)
+    rng = check_rng(rng)
     S, A, gamma = mdp.n_states, mdp.n_actions, mdp.gamma
     pi = check_policy(expert_policy, S, A, name="expert_policy")
     lam = check_positive(temperature, name="temperature")
@@ -244,6 +238,6 @@ def sample_hypercube_rewards(mdp: TabularMDP, *, n: int, rng: np.random.Generato
     the feasible set under this prior, the biased one the paper replaces.
     """
     n = check_int(n, name="n", minimum=1)
-    rng = _check_rng(rng)
+    rng = check_rng(rng)
     check_mdp(mdp)
     return rng.uniform(-1.0, 1.0, size=(n, mdp.n_states, mdp.n_actions))

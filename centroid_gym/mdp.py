@@ -20,7 +20,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
-from centroid_gym._checks import PROB_ATOL, as_float_array, describe
+from centroid_gym._checks import PROB_ATOL, as_float_array, check_gamma, describe
 
 __all__ = ["TabularMDP", "TabularModel", "check_mdp"]
 
@@ -56,7 +56,7 @@ class TabularMDP:
     ) -> None:
         self._P, self._n_states, self._n_actions = _check_transitions(transitions)
         self._initial = _check_initial(initial, self._n_states)
-        self._gamma = _check_gamma(gamma)
+        self._gamma = check_gamma(gamma)
         self._terminal = self._check_terminal(terminal)
 
     # -- views -------------------------------------------------------------------------
@@ -139,7 +139,7 @@ class TabularMDP:
 
     def with_gamma(self, gamma: float) -> TabularMDP:
         """The same MDP with another discount (transitions not copied)."""
-        return self._replace(gamma=_check_gamma(gamma))
+        return self._replace(gamma=check_gamma(gamma))
 
     def _replace(self, **fields: Any) -> TabularMDP:
         new = object.__new__(TabularMDP)
@@ -300,15 +300,6 @@ def _check_initial(initial: Any, n_states: int) -> np.ndarray:
     mu = mu.copy()
     mu.setflags(write=False)
     return mu
-
-
-def _check_gamma(gamma: Any) -> float:
-    if isinstance(gamma, bool) or not isinstance(gamma, int | float | np.integer | np.floating):
-        raise TypeError(f"gamma must be a float in [0, 1), got {describe(gamma)}")
-    g = float(gamma)
-    if not 0.0 <= g < 1.0:
-        raise ValueError(f"gamma must be in [0, 1), got {gamma!r}")
-    return g
 
 
 def _find_attr(env: Any, name: str) -> Any:

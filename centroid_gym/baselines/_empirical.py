@@ -12,10 +12,10 @@ from typing import Any
 
 import numpy as np
 
-from centroid_gym._checks import as_float_array, check_probability_rows, describe
+from centroid_gym._checks import as_float_array, check_gamma, check_probability_rows, describe
 from centroid_gym.data import Demonstrations
 from centroid_gym.lp import cost_constraint
-from centroid_gym.mdp import TabularMDP, _check_gamma, check_mdp
+from centroid_gym.mdp import TabularMDP, check_mdp
 
 __all__ = [
     "check_cost_budget",
@@ -118,7 +118,7 @@ def empirical_occupancy(demos: Demonstrations, *, gamma: float) -> np.ndarray:
         demos: the demonstrations (at least one transition).
         gamma: the discount of the MDP the expert acted in, in ``[0, 1)``.
     """
-    g = _check_gamma(gamma)
+    g = check_gamma(gamma)
     demos = _check_type(demos)
     if demos.n_transitions == 0:
         raise ValueError(f"demonstrations must hold at least one transition, got {demos!r}")

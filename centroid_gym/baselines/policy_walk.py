@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from centroid_gym._checks import as_float_array, check_int, check_positive
+from centroid_gym._checks import as_float_array, check_int, check_positive, check_rng
 from centroid_gym.baselines._empirical import (
     check_cost_budget,
     check_demonstrations,
@@ -37,7 +37,6 @@ from centroid_gym.baselines._empirical import (
     counts,
 )
 from centroid_gym.data import Demonstrations
-from centroid_gym.feasible import _check_rng
 from centroid_gym.mdp import TabularMDP
 from centroid_gym.planning import plan
 
@@ -280,7 +279,7 @@ def policy_walk(
     if delta > 2.0:
         raise ValueError(f"step_size must be at most 2 (the width of [-1, 1]), got {step_size!r}")
     beta = check_positive(temperature, name="temperature")
-    rng = _check_rng(rng)
+    rng = check_rng(rng)
 
     # Grid indices k in [0, K] for the values -1 + k delta; start at the point nearest 0.
     K = math.floor(2.0 / delta + 1e-9)
