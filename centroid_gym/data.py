@@ -13,23 +13,23 @@ import json
 import math
 import os
 import warnings
-import zipfile
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
-from importlib.metadata import PackageNotFoundError, version
 from typing import Any
 
 import numpy as np
 
+from centroid_gym._archive import (
+    DEFAULT_MAX_BYTES,
+    ArchiveReader,
+    DatasetError,
+    library_version,
+    smallest_unsigned,
+    write_archive,
+)
 from centroid_gym._checks import check_int, check_rng, describe
-from centroid_gym._io import atomic_open
 
 __all__ = ["DatasetError", "Demonstrations"]
-
-
-class DatasetError(ValueError):
-    """A dataset file that cannot be read: truncated, corrupted, foreign, or written with
-    a newer schema version than this library reads."""
 
 
 def _as_index_array(x: Any, *, name: str) -> np.ndarray:
@@ -359,11 +359,10 @@ class Demonstrations:
             path: where to write.
             compress: deflate the arrays (smaller, slower to write).
         """
-        path = os.fspath(path)
         header = {
             "format": FORMAT_NAME,
             "schema_version": SCHEMA_VERSION,
-            "library_version": _library_version(),
+            "library_version": library_version(),
             "n_states": self.n_states,
             "n_actions": self.n_actions,
             "n_episodes": len(self),
@@ -371,53 +370,46 @@ class Demonstrations:
             "metadata": self.metadata,
         }
         arrays = {
-            "states": self.states.astype(_smallest_unsigned(self.n_states - 1)),
-            "actions": self.actions.astype(_smallest_unsigned(self.n_actions - 1)),
-            "episode_starts": self.episode_starts.astype(_smallest_unsigned(self.n_transitions)),
+            "states": self.states.astype(smallest_unsigned(self.n_states - 1)),
+            "actions": self.actions.astype(smallest_unsigned(self.n_actions - 1)),
+            "episode_starts": self.episode_starts.astype(smallest_unsigned(self.n_transitions)),
         }
         if self.final_states is not None:
-            arrays["final_states"] = self.final_states.astype(_smallest_unsigned(self.n_states - 1))
+            arrays["final_states"] = self.final_states.astype(smallest_unsigned(self.n_states - 1))
         if self.terminated is not None:
             arrays["terminated"] = self.terminated.view(np.uint8)
-        # The member list is in the checksummed header, so a damaged zip directory that
-        # hides a member is caught.
-        header["members"] = sorted(f"{name}.npy" for name in arrays)
-        method = zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED
-        with atomic_open(path, "wb", fsync=True) as fh:
-            with zipfile.ZipFile(fh, "w", compression=method, allowZip64=True) as zf:
-                _write_member(zf, "header.json", json.dumps(header).encode("utf-8"), method)
-                for name, arr in arrays.items():
-                    with zf.open(_zip_info(f"{name}.npy", method), "w", force_zip64=True) as member:
-                        np.lib.format.write_array(member, arr, version=(1, 0), allow_pickle=False)
+        write_archive(path, header, arrays, compress_level=6 if compress else None)
 
     @staticmethod
-    def load(path: str | os.PathLike) -> Demonstrations:
+    def load(path: str | os.PathLike, *, max_bytes: int | None = DEFAULT_MAX_BYTES) -> Demonstrations:
         """Read a dataset written by :meth:`save`.
+
+        Args:
+            path: the file.
+            max_bytes: the most bytes the file's arrays may take in memory once read
+                (8 GiB by default, about 10^9 transitions), and the most that its
+                ``(n_states, n_actions)`` count table may take (8 bytes an entry); a file
+                that declares more is refused before anything is allocated. Raise it
+                for bigger datasets; ``None`` removes the limit.
 
         Raises:
             FileNotFoundError: if there is no file at ``path``.
             DatasetError: if the file is not a dataset of this format (another zip or
-                ``.npz``, any other file), is truncated or corrupted (checksums are
-                verified), holds inconsistent arrays, or was written with a newer schema
-                version than this library reads. The message says which.
+                ``.npz``, any other file, a folder or a device), is truncated or
+                corrupted (checksums are verified), holds inconsistent arrays, declares
+                more than ``max_bytes``, or was written with a newer schema version than
+                this library reads. The message says which.
         """
-        path = os.fspath(path)
-        if not os.path.isfile(path):
-            raise FileNotFoundError(f"no dataset file at {path!r}")
-        try:
-            zf = zipfile.ZipFile(path, "r")
-        except Exception as exc:  # zipfile raises many kinds (BadZipFile, unknown compression, ...)
-            raise DatasetError(
-                f"{path!r} is not a demonstrations file (not a readable zip archive, perhaps "
-                f"truncated or of another format): {exc}"
-            ) from exc
-        with zf:
-            try:
-                return _read(zf, path)
-            except DatasetError:
-                raise
-            except Exception as exc:  # any failure below means the bytes are bad
-                raise DatasetError(f"{path!r} is corrupted: {type(exc).__name__}: {exc}") from exc
+        with ArchiveReader(
+            path,
+            format_name=FORMAT_NAME,
+            schema_version=SCHEMA_VERSION,
+            what="a demonstrations file",
+            required=_REQUIRED,
+            optional=_OPTIONAL,
+            max_bytes=max_bytes,
+        ) as archive:
+            return _read(archive)
 
     # -- Minari ------------------------------------------------------------------------
     def to_minari(
@@ -627,99 +619,18 @@ _REQUIRED = ("states", "actions", "episode_starts")
 _OPTIONAL = ("final_states", "terminated")
 
 
-def _library_version() -> str:
-    try:
-        return version("centroid-gym")
-    except PackageNotFoundError:
-        return "0.0.0"
-
-
-def _smallest_unsigned(max_value: int) -> np.dtype:
-    for dt in ("<u1", "<u2", "<u4"):
-        if max_value <= np.iinfo(dt).max:
-            return np.dtype(dt)
-    return np.dtype("<u8")
-
-
-def _zip_info(name: str, method: int) -> zipfile.ZipInfo:
-    # A fixed timestamp and mode, so the same dataset always gives the same bytes.
-    info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
-    info.compress_type = method
-    info.external_attr = 0o644 << 16
-    return info
-
-
-def _write_member(zf: zipfile.ZipFile, name: str, data: bytes, method: int) -> None:
-    zf.writestr(_zip_info(name, method), data)
-
-
-def _read_npy(zf: zipfile.ZipFile, name: str, expected_len: int, path: str) -> np.ndarray:
-    """One 1-D unsigned array member, checked before its data is read, as int64."""
-    with zf.open(name) as fh:
-        major, minor = np.lib.format.read_magic(fh)
-        if (major, minor) != (1, 0):
-            raise DatasetError(f"{path!r}: member {name} has npy version {(major, minor)}, expected (1, 0)")
-        shape, _, dtype = np.lib.format.read_array_header_1_0(fh)
-        if dtype.kind != "u" or dtype.hasobject or shape != (expected_len,):
-            raise DatasetError(
-                f"{path!r}: member {name} must be a 1-D unsigned array of length {expected_len}, "
-                f"got dtype {dtype} and shape {shape}"
-            )
-        nbytes = expected_len * dtype.itemsize
-        data = fh.read(nbytes)
-        if len(data) != nbytes:
-            raise DatasetError(f"{path!r}: member {name} is truncated ({len(data)} of {nbytes} bytes)")
-        if fh.read(1):  # also completes the checksum test of the member
-            raise DatasetError(f"{path!r}: member {name} has bytes after its array")
-    if dtype == np.dtype("<u8"):
-        # Reinterpreted without a copy: values >= 2^63 turn negative and fail the range
-        # checks. Narrower (or big-endian) indices are widened.
-        return np.frombuffer(data, dtype="<i8")
-    return np.frombuffer(data, dtype=dtype).astype(np.int64)
-
-
-def _read(zf: zipfile.ZipFile, path: str) -> Demonstrations:
-    names = set(zf.namelist())
-    if "header.json" not in names:
-        raise DatasetError(f"{path!r} is not a demonstrations file: it has no header.json member")
-    try:
-        header = json.loads(zf.read("header.json").decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise DatasetError(f"{path!r}: header.json is not valid JSON: {exc}") from exc
-    if not isinstance(header, dict) or header.get("format") != FORMAT_NAME:
-        raise DatasetError(
-            f"{path!r} is not a demonstrations file: header format is "
-            f"{header.get('format') if isinstance(header, dict) else header!r}, expected {FORMAT_NAME!r}"
-        )
-    version_ = header.get("schema_version")
-    if isinstance(version_, bool) or not isinstance(version_, int) or version_ < 1:
-        raise DatasetError(f"{path!r}: schema_version must be a positive integer, got {version_!r}")
-    if version_ > SCHEMA_VERSION:
-        raise DatasetError(
-            f"{path!r} was written with schema version {version_} (library version "
-            f"{header.get('library_version')!r}); this library reads versions up to {SCHEMA_VERSION}: "
-            "upgrade centroid-gym"
-        )
-    for key in ("n_states", "n_actions", "n_episodes", "n_transitions"):
-        value = header.get(key)
-        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-            raise DatasetError(f"{path!r}: header {key} must be a non-negative integer, got {value!r}")
-    arrays = {f"{n}.npy" for n in _REQUIRED}
-    allowed = arrays | {f"{n}.npy" for n in _OPTIONAL} | {"header.json"}
-    if not arrays <= names or not names <= allowed:
-        raise DatasetError(
-            f"{path!r}: members must be header.json and {sorted(arrays)} (optionally "
-            f"{sorted(f'{n}.npy' for n in _OPTIONAL)}), got {sorted(names)}"
-        )
-    if sorted(names - {"header.json"}) != header.get("members"):
-        raise DatasetError(
-            f"{path!r}: the archive holds {sorted(names - {'header.json'})} but its header lists "
-            f"{header.get('members')!r}"
-        )
-    T, E = header["n_transitions"], header["n_episodes"]
+def _read(archive: ArchiveReader) -> Demonstrations:
+    path, names = archive.path, archive.names
+    T = archive.header_int("n_transitions")
+    E = archive.header_int("n_episodes")
+    n_states = archive.header_int("n_states", minimum=1)
+    n_actions = archive.header_int("n_actions", minimum=1)
+    # The spaces may be larger than what was visited, but every estimator makes an
+    # (S, A) table: a forged header must not make it ask for terabytes.
+    archive.check_table(n_states * n_actions, what="an (n_states, n_actions) count table")
     lengths = {"states": T, "actions": T, "episode_starts": E + 1, "final_states": E, "terminated": E}
     fields = {
-        n: _read_npy(zf, f"{n}.npy", lengths[n], path)
+        n: archive.read_array(n, (lengths[n],), kind="u")
         for n in (*_REQUIRED, *_OPTIONAL)
         if f"{n}.npy" in names
     }
@@ -729,9 +640,9 @@ def _read(zf: zipfile.ZipFile, path: str) -> Demonstrations:
         fields["terminated"] = fields["terminated"].astype(bool)
     try:
         return Demonstrations(
-            n_states=header["n_states"],
-            n_actions=header["n_actions"],
-            metadata=header.get("metadata", {}),
+            n_states=n_states,
+            n_actions=n_actions,
+            metadata=archive.header.get("metadata", {}),
             **fields,
         )
     except (TypeError, ValueError) as exc:

@@ -24,9 +24,10 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
+from centroid_gym._archive import library_version
 from centroid_gym._checks import check_int, check_policy, describe
 from centroid_gym.agents import sb3_policy_table
-from centroid_gym.data import Demonstrations, _check_json, _library_version
+from centroid_gym.data import Demonstrations, _check_json
 from centroid_gym.mdp import TabularMDP, check_mdp
 from centroid_gym.states import StateFn, state_mapper
 
@@ -213,7 +214,7 @@ def env_metadata(env: gym.Env) -> dict[str, Any]:
     return {
         "env_id": None if spec is None else spec.id,
         "env_spec": spec_json,
-        "library_version": _library_version(),
+        "library_version": library_version(),
     }
 
 
@@ -455,7 +456,7 @@ def sample_demonstrations(
             "seed": seed,
             "horizon": H,
             "n_episodes": n,
-            "library_version": _library_version(),
+            "library_version": library_version(),
         },
         final_states=s,
         terminated=terminal[s],

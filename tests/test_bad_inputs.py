@@ -309,7 +309,7 @@ CASES: list[tuple[str, Callable[[Path], object], type[BaseException], str]] = [
         "load a missing file",
         lambda t: cg.Demonstrations.load(t / "missing.npz"),
         FileNotFoundError,
-        "no dataset file",
+        "no demonstrations file",
     ),
     (
         "load a file that is not a dataset",

@@ -193,7 +193,12 @@ def random_demos(draw):
 def test_save_load_round_trip_is_exact(tmp_path: Path, d, compress: bool) -> None:
     path = tmp_path / "demos.npz"
     d.save(path, compress=compress)
-    back = cg.Demonstrations.load(path)
+    # Spaces of up to 2^63 states exceed any memory as a count table: such files load
+    # only when the caller lifts the limit.
+    if d.n_states * d.n_actions * 8 > 8 * 2**30:
+        with pytest.raises(cg.DatasetError, match="max_bytes"):
+            cg.Demonstrations.load(path)
+    back = cg.Demonstrations.load(path, max_bytes=None)
     assert back == d
     assert back.states.dtype == np.int64 and not back.states.flags.writeable
     assert [p.name for p in tmp_path.iterdir()] == ["demos.npz"]  # no temporary file left
@@ -328,6 +333,51 @@ def test_other_files_raise_dataset_error(tmp_path: Path) -> None:
             cg.Demonstrations.load(path)
     with pytest.raises(FileNotFoundError):
         cg.Demonstrations.load(tmp_path / "missing.npz")
+    # Not regular files: a folder, a FIFO, a device. None may block or read forever.
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    for path in (tmp_path, fifo, Path("/dev/zero")):
+        with pytest.raises(cg.DatasetError, match="not a regular file"):
+            cg.Demonstrations.load(path)
+
+
+def test_duplicate_members_and_oversized_files_are_refused(saved: Path, tmp_path: Path) -> None:
+    import warnings
+
+    with zipfile.ZipFile(saved) as zf:
+        contents = {n: zf.read(n) for n in zf.namelist()}
+    dup = tmp_path / "dup.npz"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # zipfile warns of the duplicate name it writes
+        with zipfile.ZipFile(dup, "w") as zf:
+            for name, data in contents.items():
+                zf.writestr(name, data)
+            zf.writestr("states.npy", contents["states.npy"])
+    with pytest.raises(cg.DatasetError, match="twice"):
+        cg.Demonstrations.load(dup)
+    # A header that inflates to more than the limit is refused before it is read.
+    big = tmp_path / "big.npz"
+    with zipfile.ZipFile(big, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("header.json", b" " * (17 * 2**20))
+    with pytest.raises(cg.DatasetError, match=r"header\.json declares"):
+        cg.Demonstrations.load(big)
+    # A header that declares 3e8 transitions: refused by max_bytes before any allocation.
+    import io
+
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buf, {"descr": "|u1", "fortran_order": False, "shape": (3 * 10**8,)})
+    forged = buf.getvalue() + b"\0" * 5
+    rewrite(saved, header={"n_transitions": 3 * 10**8}, members={"states.npy": forged, "actions.npy": forged})
+    with pytest.raises(cg.DatasetError, match="max_bytes"):
+        cg.Demonstrations.load(saved, max_bytes=10**6)
+    with pytest.raises(cg.DatasetError, match="truncated"):  # within the limit: read, found short
+        cg.Demonstrations.load(saved)
+    # An absurd state space for the arrays: refused, naming the limit.
+    rewrite(saved, header={"n_states": 10**12, "n_transitions": 5})
+    with pytest.raises(cg.DatasetError, match="count table"):
+        cg.Demonstrations.load(saved)
+    with pytest.raises(ValueError, match="max_bytes"):
+        cg.Demonstrations.load(saved, max_bytes=-1)
     assert issubclass(cg.DatasetError, ValueError)
 
 
