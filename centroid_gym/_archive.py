@@ -30,10 +30,12 @@ import numpy as np
 from centroid_gym._io import atomic_open
 
 __all__ = [
+    "DEFAULT_COMPRESS_LEVEL",
     "DEFAULT_MAX_BYTES",
     "MAX_HEADER_BYTES",
     "ArchiveReader",
     "DatasetError",
+    "compress_level",
     "library_version",
     "smallest_unsigned",
     "write_archive",
@@ -59,6 +61,20 @@ def library_version() -> str:
         return version("centroid-gym")
     except PackageNotFoundError:
         return "0.0.0"
+
+
+#: The zlib level of ``compress=True`` (chosen by measurement: see the recording benchmark).
+DEFAULT_COMPRESS_LEVEL = 6
+
+
+def compress_level(compress: Any, *, name: str = "compress") -> int | None:
+    """The zlib level that a ``compress=`` option asks for: ``False`` -> ``None`` (stored),
+    ``True`` -> :data:`DEFAULT_COMPRESS_LEVEL`, an int ``1``-``9`` -> that level."""
+    if isinstance(compress, bool | np.bool_):
+        return DEFAULT_COMPRESS_LEVEL if compress else None
+    if isinstance(compress, int | np.integer) and 1 <= compress <= 9:
+        return int(compress)
+    raise TypeError(f"{name} must be a bool or a zlib level 1-9, got {compress!r}")
 
 
 def _zip_info(name: str, method: int, level: int | None) -> zipfile.ZipInfo:

@@ -23,6 +23,7 @@ from centroid_gym._archive import (
     DEFAULT_MAX_BYTES,
     ArchiveReader,
     DatasetError,
+    compress_level,
     library_version,
     smallest_unsigned,
     write_archive,
@@ -344,7 +345,7 @@ class Demonstrations:
         return self.select(np.sort(rng.choice(len(self), size=n, replace=False)))
 
     # -- files -------------------------------------------------------------------------
-    def save(self, path: str | os.PathLike, *, compress: bool = False) -> None:
+    def save(self, path: str | os.PathLike, *, compress: bool | int = False) -> None:
         """Write the dataset to one file at ``path`` (any name; ``.npz`` is customary).
 
         The file is a zip archive (readable by ``numpy.load``) of ``header.json`` (format
@@ -357,7 +358,8 @@ class Demonstrations:
 
         Args:
             path: where to write.
-            compress: deflate the arrays (smaller, slower to write).
+            compress: deflate the arrays (smaller, slower to write): ``True`` at the
+                default zlib level, or a level 1-9.
         """
         header = {
             "format": FORMAT_NAME,
@@ -378,7 +380,7 @@ class Demonstrations:
             arrays["final_states"] = self.final_states.astype(smallest_unsigned(self.n_states - 1))
         if self.terminated is not None:
             arrays["terminated"] = self.terminated.view(np.uint8)
-        write_archive(path, header, arrays, compress_level=6 if compress else None)
+        write_archive(path, header, arrays, compress_level=compress_level(compress))
 
     @staticmethod
     def load(path: str | os.PathLike, *, max_bytes: int | None = DEFAULT_MAX_BYTES) -> Demonstrations:
