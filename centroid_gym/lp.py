@@ -74,10 +74,12 @@ def solve_lp(
 ) -> np.ndarray | None:
     """Minimise ``objective @ x`` under the constraints with ``x >= 0`` (HiGHS).
 
-    Returns the solution, or ``None`` if the program is infeasible.
+    Returns the solution, or ``None`` if the program is infeasible. Callers scale the
+    objective themselves (HiGHS's tolerances are absolute; see :func:`constrained_plan`).
 
     Raises:
-        RuntimeError: if HiGHS fails for another reason (unbounded, numerical trouble).
+        RuntimeError: if HiGHS fails for another reason (unbounded, numerical trouble),
+            with the solver's status and message and the size and scale of the program.
     """
     res = linprog(
         objective, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=(0, None), method="highs"
@@ -85,8 +87,23 @@ def solve_lp(
     if res.status == 2:
         return None
     if res.status != 0:
-        raise RuntimeError(f"the occupancy LP failed: {res.message}")
+        n_ub = 0 if A_ub is None else A_ub.shape[0]
+        scale = float(np.abs(objective).max()) if objective.size else 0.0
+        raise RuntimeError(
+            f"the occupancy LP failed (scipy status {res.status}: {res.message}) on a program with "
+            f"{objective.size} variables, {A_eq.shape[0]} equality and {n_ub} inequality rows and "
+            f"objective entries up to {scale:.3g} in magnitude; the solver stopped without an "
+            "answer, so no policy is returned (badly scaled or nearly degenerate input is the "
+            "usual cause)"
+        )
     return np.asarray(res.x)
+
+
+def _unit_scale(x: np.ndarray) -> float:
+    """``1 / max|x|`` (``1`` for an all-zero ``x``): a positive factor that brings an
+    objective or constraint row to unit scale without changing the LP's solutions."""
+    m = float(np.abs(x).max()) if x.size else 0.0
+    return 1.0 / m if m > 0 and np.isfinite(m) else 1.0
 
 
 def policy_from_occupancy(d: np.ndarray) -> np.ndarray:
@@ -112,7 +129,9 @@ def constrained_plan(mdp: TabularMDP, reward: Any, cost: Any, budget: Any) -> np
     """An optimal policy for ``reward`` among those with ``V^pi(mu0; cost) <= budget``.
 
     Solves ``max sum d r  s.t.  flow constraints, sum d c <= (1 - gamma) budget`` and
-    returns ``pi: (S, A)``, possibly stochastic (a constrained MDP may need it).
+    returns ``pi: (S, A)``, possibly stochastic (a constrained MDP may need it). The
+    program is solved with the objective and the cost row rescaled to unit magnitude,
+    so the result does not depend on the scale of ``reward`` or ``cost``.
 
     Raises:
         ValueError: if no policy meets the budget (the message gives the smallest
@@ -122,7 +141,16 @@ def constrained_plan(mdp: TabularMDP, reward: Any, cost: Any, budget: Any) -> np
     a_ub, b_ub = cost_constraint(mdp, cost, budget)
     A_eq, b_eq = flow_constraints(mdp)
     r_eff = np.where(mdp.terminal[:, None], 0.0, r).ravel()
-    x = solve_lp(-r_eff, A_eq=A_eq, b_eq=b_eq, A_ub=sp.csr_array(a_ub[None, :]), b_ub=np.array([b_ub]))
+    # A positive factor on the objective or on the cost row changes no solution, but
+    # HiGHS's tolerances are absolute: bring both to unit scale (``R * 1e9`` failed).
+    c_scale = _unit_scale(a_ub)
+    x = solve_lp(
+        -r_eff * _unit_scale(r_eff),
+        A_eq=A_eq,
+        b_eq=b_eq,
+        A_ub=sp.csr_array(a_ub[None, :] * c_scale),
+        b_ub=np.array([b_ub * c_scale]),
+    )
     if x is None:
         best = min_expected_cost(mdp, cost)
         raise ValueError(
