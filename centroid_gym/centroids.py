@@ -52,6 +52,7 @@ from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.sparse import csgraph
 
 from centroid_gym._checks import (
     PROB_ATOL,
@@ -216,38 +217,99 @@ def _rewards_from_policy(model: str, policy: np.ndarray, sup: np.ndarray, pi_min
     return np.where(sup[:, None], birl, math.log(pi_min))
 
 
-def exact_centroid(mdp: TabularMDP, expert_policy: Any, *, model: str, pi_min: float = 1e-6) -> Centroid:
+def _reachable_support(mdp: TabularMDP, pi: np.ndarray) -> np.ndarray:
+    """``support(mdp, pi)`` built for speed on small problems: the edge list of ``P_pi``'s
+    nonzero pattern comes straight from the rows of ``P`` of the pairs with ``pi > 0``
+    (no ``P_pi`` product, no block matrix), then one breadth-first search from an extra
+    node linked to the start states. Nonzero patterns only, never a float threshold (and
+    no product that could underflow)."""
+    S, A = mdp.n_states, mdp.n_actions
+    P = mdp.P
+    if sp.issparse(P):
+        live = np.flatnonzero(pi.ravel() > 0)
+        lo, n = P.indptr[live], P.indptr[live + 1] - P.indptr[live]
+        # Every stored successor of the live pairs, in one gather (rows in order).
+        pos = np.repeat(lo - np.cumsum(n) + n, n) + np.arange(int(n.sum()))
+        dst = P.indices[pos]
+        per_state = np.bincount(live // A, weights=n, minlength=S).astype(np.int64)
+    else:
+        live = np.flatnonzero(pi.ravel() > 0)
+        row, dst = np.nonzero(P[live])  # duplicate edges (two actions, one successor) are harmless
+        per_state = np.bincount(live[row] // A, minlength=S)
+    starts = np.flatnonzero(np.asarray(mdp.initial) > 0)
+    indptr = np.zeros(S + 2, dtype=np.int64)
+    np.cumsum(per_state, out=indptr[1 : S + 1])
+    indptr[S + 1] = indptr[S] + starts.size
+    indices = np.concatenate([dst, starts])
+    graph = sp.csr_array((np.ones(indices.size), indices, indptr), shape=(S + 1, S + 1))
+    order = csgraph.breadth_first_order(graph, S, directed=True, return_predecessors=False)
+    mask = np.zeros(S + 1, dtype=bool)
+    mask[order] = True
+    return mask[:S]
+
+
+def _check_support(support: Any, n_states: int) -> np.ndarray:
+    """An explicit support: a bool array of shape ``(S,)`` (copied)."""
+    arr = np.asarray(support)
+    if arr.dtype != np.bool_:
+        raise TypeError(f"support must be a bool array of shape ({n_states},), got {describe(support)}")
+    if arr.shape != (n_states,):
+        raise ValueError(f"support must be a bool array of shape ({n_states},), got shape {arr.shape}")
+    return arr.copy()
+
+
+def exact_centroid(
+    mdp: TabularMDP,
+    expert_policy: Any,
+    *,
+    model: str,
+    pi_min: float = 1e-6,
+    support: Any = None,
+) -> Centroid:
     """The reward centroid of a known expert policy (``thr: centroid OPT``,
     ``thr: centroid MCE``, ``thr: centroid BIRL``, rescaled).
 
-    The support ``S_E`` is computed by reachability from ``mdp.initial`` under
-    ``expert_policy`` (terminal states excluded: no action is taken there). The OPT
-    form is the theorem's shifted by ``-1`` (``0`` on the expert's action, ``-1`` on the
-    others, ``1/A - 1`` outside the support), the rescaling that is faithful under the
-    termination convention (module docstring).
+    The support ``S_E`` is, by default, the paper's: the states reachable from
+    ``mdp.initial`` under ``expert_policy`` (graph reachability on the nonzero pattern,
+    terminal states excluded since no action is taken there). An explicit ``support``
+    replaces it, for an expert that is only defined on a given set (the authors'
+    released code, for one, fixes the support of its Boltzmann expert by dropping the
+    occupancy entries below ``1e-4``); the policy is then read only on that set. States
+    outside the support get the agnostic value, as an unvisited state does in the
+    estimators: the centroid of ``expert_policy`` on ``support`` is the estimate from
+    counts proportional to ``expert_policy`` on ``support`` (and zero elsewhere).
+    The OPT form is the theorem's shifted by ``-1`` (``0`` on the expert's action,
+    ``-1`` on the others, ``1/A - 1`` outside the support), the rescaling that is
+    faithful under the termination convention (module docstring).
 
     Args:
         mdp: the MDP ``M`` the expert acts in.
         expert_policy: ``(S, A)`` row-stochastic ``pi_E``; for OPT it must be
-            deterministic (one-hot) on the support.
+            deterministic (one-hot) on the support. Rows outside an explicit ``support``
+            are checked but not used.
         model: ``"opt"``, ``"mce"`` or ``"birl"``.
         pi_min: clipping threshold in ``(0, 1]`` (MCE, BIRL): probabilities below it
             count as ``pi_min``, and states outside the support get ``log pi_min``.
+        support: optional ``(S,)`` bool, the states where the expert is defined. Default:
+            the reachable set. Terminal states are outside the support either way (the
+            module's convention: the expert acts nowhere after termination).
 
     Returns:
         A :class:`Centroid` with ``exact=True`` and zero counts.
 
     Raises:
-        ValueError: on an unknown model, ``pi_min`` outside ``(0, 1]``, a policy of the
-            wrong shape or not a distribution, or (OPT) a policy that is not
-            deterministic on the support (naming the first such state).
+        ValueError, TypeError: on an unknown model, ``pi_min`` outside ``(0, 1]``, a policy
+            of the wrong shape or not a distribution, a ``support`` that is not a bool
+            array of shape ``(S,)``, or (OPT) a policy that is not deterministic on the
+            support (naming the first such state).
     """
     check_mdp(mdp)
     model = check_choice(model, MODELS, name="model")
     pi_min = _check_pi_min(pi_min)
     S, A = mdp.n_states, mdp.n_actions
     pi = check_policy(expert_policy, S, A, name="expert_policy")
-    sup = support(mdp, pi) & ~mdp.terminal
+    sup = _reachable_support(mdp, pi) if support is None else _check_support(support, S)
+    sup &= ~mdp.terminal
     if model == "opt":
         _check_deterministic(pi, sup, name="expert_policy", label="thr: centroid OPT")
         onehot = np.zeros((S, A))

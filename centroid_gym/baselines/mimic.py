@@ -12,6 +12,16 @@ program is::
          sum d c <= (1 - gamma') k   (with a cost),   d, t >= 0
 
 (the flow constraints already imply ``sum d = 1``, the appendix's last constraint).
+
+Which optimum. The program often has many optimal occupancies (every ``d`` of an optimal
+face reaches the same distance: in a target whose dynamics cannot follow the expert, many
+ways of spending the unmatched mass cost the same). :func:`mimic` returns the one HiGHS
+ends on, a vertex of that face (a basic solution), and nothing else is promised: which
+vertex depends on the solver, its version and its options. Ties leave ``distance``
+unchanged but not the policy, so MIMIC's value under the expert's *true* reward can differ
+between solvers (between this library and the authors' code, for one) wherever the
+optimum is not unique. Compare MIMIC by its distance, or report such a value as one
+solver's choice.
 """
 
 from __future__ import annotations
@@ -93,7 +103,8 @@ def mimic(
         budget: the cost budget ``k >= 0``.
 
     Returns:
-        :class:`MimicResult`.
+        :class:`MimicResult`. Among several optimal occupancies, the solver's vertex (see
+        the module docstring: the true-reward value of ties differs between solvers).
 
     Raises:
         ValueError, TypeError: on demonstrations whose ``(S, A)`` differ from the target's,
