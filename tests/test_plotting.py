@@ -168,3 +168,139 @@ def test_bad_input_names_the_argument():
     with pytest.raises(TypeError, match=r"panels\[0\]"):
         plot_policy_panels([np.zeros((4, 5))], shape=(2, 2))
     plt.close(fig)
+
+
+# -- marks a reader must be able to tell apart ---------------------------------------------
+def pixel(fig: Figure, ax, row: float, col: float) -> np.ndarray:
+    """RGB in [0, 1] of the rendered canvas at the point (row, col) of the grid."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    if not isinstance(fig.canvas, FigureCanvasAgg):
+        FigureCanvasAgg(fig)
+    fig.canvas.draw()
+    img = np.asarray(fig.canvas.buffer_rgba())[..., :3] / 255.0
+    x, y = ax.transData.transform((col, row))
+    return img[int(np.rint(img.shape[0] - y)), int(np.rint(x))]
+
+
+def test_start_is_outlined_so_its_shading_stays_visible():
+    fig = Figure(figsize=(3, 3), dpi=100)
+    ax = fig.subplots()
+    occ = np.zeros(4)
+    occ[0] = 1.0  # the start holds all the mass: darkest blue
+    draw_policy(ax, np.full((4, 5), 0.2), shape=(2, 2), occupancy=occ, start=np.eye(4)[0])
+    inside = pixel(fig, ax, 0.0, 0.3)  # off the centre mark, inside the cell
+    edge = pixel(fig, ax, -0.46, 0.0)  # on the outline, near the top of the cell
+    assert inside[2] > 0.5 and inside[0] < 0.35  # blue shading, not red paint
+    assert edge[0] > 0.7 and edge[1] < 0.35 and edge[2] < 0.35  # the red outline
+
+
+def test_log_scale_keeps_a_faint_path_visible_beside_a_dominant_cell():
+    occ = np.array([1.0, 1e-2, 0.0, 0.0])
+    shades = {}
+    for scale in ("log", "linear"):
+        fig = Figure(figsize=(3, 3), dpi=100)
+        ax = fig.subplots()
+        draw_policy(ax, np.full((4, 5), 0.2), shape=(2, 2), occupancy=occ, occupancy_scale=scale)
+        shades[scale] = (pixel(fig, ax, 0.0, 1.3), pixel(fig, ax, 1.0, 0.3))  # path cell, unvisited cell
+    white = np.ones(3)
+    assert np.abs(shades["log"][0] - white).sum() > 0.5  # 1 % of the max: clearly tinted
+    assert np.abs(shades["linear"][0] - white).sum() < np.abs(shades["log"][0] - white).sum() / 2
+    np.testing.assert_allclose(shades["log"][1], white, atol=0.02)  # never visited: white
+    with pytest.raises(ValueError, match="occupancy_scale must be one of"):
+        draw_policy(ax, np.full((4, 5), 0.2), shape=(2, 2), occupancy=occ, occupancy_scale="sqrt")
+    with pytest.raises(ValueError, match=r"occupancy_floor must be a number in \(0, 1\)"):
+        draw_policy(ax, np.full((4, 5), 0.2), shape=(2, 2), occupancy=occ, occupancy_floor=0.0)
+
+
+def test_uniform_cells_are_grey_stars_not_stay_dots():
+    from matplotlib.collections import PathCollection
+    from matplotlib.quiver import Quiver
+
+    fig = Figure()
+    ax = fig.subplots()
+    pi = np.full((4, 5), 0.2)  # uniform in states 0 and 3
+    pi[1] = [0.0, 0.0, 0.0, 0.0, 1.0]  # stays
+    pi[2] = [0.0, 1.0, 0.0, 0.0, 0.0]  # moves right
+    draw_policy(ax, pi, shape=(2, 2))
+    dots = [c for c in ax.collections if isinstance(c, PathCollection)]
+    offsets = {tuple(np.asarray(c.get_offsets()[0])): c for c in dots}
+    by_cell = {tuple(map(tuple, np.asarray(c.get_offsets()))): c for c in dots}
+    assert ((1.0, 0.0),) in by_cell  # the stay dot of state 1 (col 1, row 0), alone
+    stars = by_cell[((0.0, 0.0), (1.0, 1.0))]  # states 0 and 3
+    assert not np.allclose(stars.get_facecolor()[0][:3], 0.0)  # grey, not black
+    assert stars.get_paths()[0] is not by_cell[((1.0, 0.0),)].get_paths()[0]
+    assert len(offsets) == 2
+    (quiver,) = [c for c in ax.collections if isinstance(c, Quiver)]
+    np.testing.assert_allclose(np.c_[quiver.X, quiver.Y], [[0, 1]])  # only state 2's arrow
+
+
+def test_legend_names_every_mark_drawn_and_nothing_else(tmp_path):
+    S = 9
+    pi = np.zeros((S, 5))
+    pi[:, 1] = 1.0
+    pi[4] = 0.2
+    forbidden = np.zeros(S, dtype=bool)
+    forbidden[2] = True
+    domain = np.ones(S, dtype=bool)
+    domain[8] = False
+    panels = [
+        PolicyPanel(
+            pi, "a", occupancy=np.ones(S), start=np.eye(S)[0], forbidden=forbidden, goal=np.eye(S)[6] > 0
+        ),
+        PolicyPanel(pi, "b", domain=domain, flag="target = source here"),
+    ]
+    fig = plot_policy_panels(panels, shape=(3, 3), path=tmp_path / "legend.png")
+    (legend,) = fig.legends
+    labels = [t.get_text() for t in legend.get_texts()]
+    assert labels == [
+        "move (arrow length ~ probability)",
+        "uniform policy (no preference)",
+        "start",
+        "goal",
+        "forbidden (costly) cell",
+        "outside the policy's support (not defined)",
+    ]
+    assert len(fig.axes) == 3  # two panels and one colour bar
+    assert "log scale" in fig.axes[2].get_ylabel()
+    flagged = fig.axes[1].title
+    assert flagged.get_text() == "b\n! target = source here" and flagged.get_color() != "black"
+    # No shading, no colour bar; holes get their own entry.
+    holes = np.zeros(S, dtype=bool)
+    holes[[3, 5]] = True
+    fig = plot_policy_panels([PolicyPanel(pi, holes=holes)], shape=(3, 3))
+    assert len(fig.axes) == 1
+    assert "hole (episode ends)" in [t.get_text() for t in fig.legends[0].get_texts()]
+    assert not plot_policy_panels([PolicyPanel(pi)], shape=(3, 3), legend=False).legends
+
+
+def test_holes_are_dark_and_carry_no_arrow():
+    from matplotlib.quiver import Quiver
+
+    fig = Figure(figsize=(3, 3), dpi=100)
+    ax = fig.subplots()
+    pi = np.zeros((4, 4))
+    pi[:, 2] = 1.0  # FrozenLake "right" everywhere
+    holes = np.array([False, True, False, False])
+    from centroid_gym.plotting import FROZENLAKE_DIRECTIONS
+
+    draw_policy(ax, pi, shape=(2, 2), holes=holes, directions=FROZENLAKE_DIRECTIONS)
+    (quiver,) = [c for c in ax.collections if isinstance(c, Quiver)]
+    assert (1.0, 0.0) not in set(zip(quiver.X.tolist(), quiver.Y.tolist(), strict=True))
+    assert len(quiver.X) == 3
+    assert pixel(fig, ax, 0.0, 1.3).max() < 0.35  # dark fill
+
+
+def test_zero_height_bars_get_a_marker_and_missing_ones_say_so():
+    from matplotlib.lines import Line2D
+
+    fig = plot_bars({"g1": {"m1": 0.0, "m2": 0.5}, "g2": {"m1": 0.3, "m2": float("nan")}}, ylabel="v")
+    ax = fig.axes[0]
+    markers = [ln for ln in ax.lines if isinstance(ln, Line2D) and ln.get_marker() == "D"]
+    assert len(markers) == 1
+    np.testing.assert_allclose(markers[0].get_xydata(), [[-0.2, 0.0]])  # m1 of g1
+    assert [t.get_text() for t in ax.texts] == ["n/a"]
+    assert "value exactly 0" in [t.get_text() for t in ax.get_legend().get_texts()]
+    fig = plot_bars({"g1": {"m1": 0.1, "m2": 0.5}}, ylabel="v")
+    assert not [ln for ln in fig.axes[0].lines if ln.get_marker() == "D"]
+    assert "value exactly 0" not in [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
