@@ -17,7 +17,8 @@ A grid panel draws a policy on a ``rows x cols`` grid whose state index is
   (FrozenLake) filled dark; cells outside a partial policy's domain (its support) are
   hatched light grey and carry no arrow;
 * a panel can carry a flag, a second title line in orange with an orange frame, for a
-  panel that differs from what a reader would expect (e.g. from the paper's figure).
+  panel that differs from what a reader would expect (e.g. from the paper's figure), and
+  a row of panels a caption above its legend, for what the marks cannot say.
 
 Everything renders with the Agg backend into PNG files written whole (a temporary file,
 then ``os.replace``). Figures are made with :class:`matplotlib.figure.Figure` and an Agg
@@ -414,6 +415,7 @@ def plot_policy_panels(
     occupancy_scale: str = "log",
     occupancy_floor: float = 1e-3,
     legend: bool = True,
+    caption: str = "",
 ) -> Figure:
     """Several grid panels in a row, with titles (the layout of the paper's figures), a
     legend of every mark drawn under them and, when a panel is shaded, one colour bar of
@@ -429,6 +431,9 @@ def plot_policy_panels(
         occupancy_scale: ``"log"`` (default) or ``"linear"``, as in :func:`draw_policy`.
         occupancy_floor: the relative occupancy drawn lightest on the log scale.
         legend: draw the legend (default) under the panels.
+        caption: a line of text under the panels (and the legend), for what the marks
+            alone cannot say (e.g. "arrows are action labels; in M' each action moves the
+            other way").
 
     Returns:
         The figure.
@@ -471,11 +476,17 @@ def plot_policy_panels(
         )
         bar.set_label(_colorbar_label(scale, floor), fontsize=7)
         bar.ax.tick_params(labelsize=7)
-    if legend and marks:
-        handles, labels = _legend_handles(marks)
-        ncols = min(4 if len(panels) > 1 else 2, len(handles))
-        fig.set_size_inches(width, height + 0.2 + 0.17 * -(-len(handles) // ncols))
-        fig.legend(handles, labels, loc="outside lower center", ncols=ncols, fontsize=7, frameon=False)
+    handles, labels = _legend_handles(marks) if legend else ([], [])
+    if handles or caption:
+        # One box under the panels: the caption as its title, then the entries.
+        ncols = max(1, min(4 if len(panels) > 1 else 2, len(handles)))
+        lines = -(-len(handles) // ncols) + (caption.count("\n") + 1 if caption else 0)
+        extra = 0.2 + 0.17 * lines
+        fig.set_size_inches(width, height + extra)
+        fig.legend(
+            handles, labels, loc="outside lower center", ncols=ncols, fontsize=7, frameon=False,
+            title=caption or None, title_fontsize=7.5,
+        )
     if suptitle:
         fig.suptitle(suptitle, fontsize=10)
     if path is not None:

@@ -272,6 +272,12 @@ def test_legend_names_every_mark_drawn_and_nothing_else(tmp_path):
     assert len(fig.axes) == 1
     assert "hole (episode ends)" in [t.get_text() for t in fig.legends[0].get_texts()]
     assert not plot_policy_panels([PolicyPanel(pi)], shape=(3, 3), legend=False).legends
+    # A caption is the title of the box under the panels, with or without the entries.
+    note = "arrows are action labels"
+    (box,) = plot_policy_panels([PolicyPanel(pi)], shape=(3, 3), caption=note).legends
+    assert box.get_title().get_text() == note and len(box.get_texts()) == 2
+    (box,) = plot_policy_panels([PolicyPanel(pi)], shape=(3, 3), caption=note, legend=False).legends
+    assert box.get_title().get_text() == note and not box.get_texts()
 
 
 def test_holes_are_dark_and_carry_no_arrow():
