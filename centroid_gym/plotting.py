@@ -557,9 +557,10 @@ def plot_bars(
 ) -> Figure:
     """Grouped bar chart: ``values[group][bar]`` (e.g. scenario -> method -> metric).
 
-    A bar of height exactly 0 gets a marker at 0 in its colour (so "zero" cannot be
-    mistaken for "missing"); a missing or NaN entry leaves a gap marked "n/a". ``errors``
-    has the same layout and draws error bars.
+    A bar too short to see (``|value|`` at most 1 % of the largest ``|value|``, zero
+    included) gets a marker at its value in its colour, so "zero" cannot be mistaken for
+    "missing"; a missing or NaN entry leaves a gap marked "n/a". ``errors``
+    has the same layout and draws error bars (none where the error is missing, NaN or 0).
 
     Returns:
         The figure (closed and written to ``path`` when given).
@@ -574,6 +575,9 @@ def plot_bars(
     fig = _figure((max(5.0, 1.1 * len(groups) + 2.0), 3.8))
     ax = fig.subplots()
     x = np.arange(len(groups), dtype=np.float64)
+    heights = np.array([float(values[g].get(b, np.nan)) for g in groups for b in bars])
+    finite = np.abs(heights[np.isfinite(heights)])
+    tiny = 0.01 * (float(finite.max()) if finite.size else 0.0)
     missing: list[float] = []
     any_zero = False
     for j, b in enumerate(bars):
@@ -581,10 +585,12 @@ def plot_bars(
         err = None
         if errors is not None:
             err = np.array([float(errors.get(g, {}).get(b, np.nan)) for g in groups])
-            err = None if np.isnan(err).all() else np.where(np.isnan(err), 0.0, err)
+            # No error bar (not even its caps, which would read as a value) where none is known or it is 0.
+            err = np.where(err > 0, err, np.nan)
+            err = None if np.isnan(err).all() else err
         pos = x + (j - (len(bars) - 1) / 2) * width
         container = ax.bar(pos, np.nan_to_num(h), width, yerr=err, label=b, capsize=2)
-        zero = h == 0.0
+        zero = np.abs(h) <= tiny  # NaN compares False
         if zero.any():
             any_zero = True
             color = container.patches[0].get_facecolor()
@@ -606,7 +612,7 @@ def plot_bars(
     if any_zero:
         handles.append(Line2D([], [], linestyle="none", marker="D", markersize=3.5, color="white",
                               markeredgecolor="black", markeredgewidth=0.6))
-        labels.append("value exactly 0")
+        labels.append("value ~0 (too small to see)")
     ax.legend(handles, labels, fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     fig.tight_layout()
     if path is not None:

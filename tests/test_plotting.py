@@ -300,13 +300,28 @@ def test_holes_are_dark_and_carry_no_arrow():
 def test_zero_height_bars_get_a_marker_and_missing_ones_say_so():
     from matplotlib.lines import Line2D
 
-    fig = plot_bars({"g1": {"m1": 0.0, "m2": 0.5}, "g2": {"m1": 0.3, "m2": float("nan")}}, ylabel="v")
+    values = {"g1": {"m1": 0.0, "m2": 0.5}, "g2": {"m1": 0.3, "m2": float("nan")}, "g3": {"m2": 0.004}}
+    fig = plot_bars(values, ylabel="v")
     ax = fig.axes[0]
     markers = [ln for ln in ax.lines if isinstance(ln, Line2D) and ln.get_marker() == "D"]
-    assert len(markers) == 1
-    np.testing.assert_allclose(markers[0].get_xydata(), [[-0.2, 0.0]])  # m1 of g1
-    assert [t.get_text() for t in ax.texts] == ["n/a"]
-    assert "value exactly 0" in [t.get_text() for t in ax.get_legend().get_texts()]
+    assert len(markers) == 2
+    # m1 of g1 (exactly 0) and m2 of g3 (0.8 % of the largest bar); g3's missing m1 says n/a.
+    np.testing.assert_allclose(markers[0].get_xydata(), [[-0.2, 0.0]])
+    np.testing.assert_allclose(markers[1].get_xydata(), [[2.2, 0.004]])
+    assert [t.get_text() for t in ax.texts] == ["n/a", "n/a"]
+    assert "value ~0 (too small to see)" in [t.get_text() for t in ax.get_legend().get_texts()]
     fig = plot_bars({"g1": {"m1": 0.1, "m2": 0.5}}, ylabel="v")
     assert not [ln for ln in fig.axes[0].lines if ln.get_marker() == "D"]
-    assert "value exactly 0" not in [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert "value ~0 (too small to see)" not in [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+
+
+def test_error_bars_only_where_an_error_is_known():
+    fig = plot_bars(
+        {"g1": {"m1": 0.4, "m2": 0.5}},
+        errors={"g1": {"m1": 0.1, "m2": 0.0}},
+        ylabel="v",
+    )
+    ax = fig.axes[0]
+    segments = [seg for coll in ax.collections for seg in coll.get_segments()]
+    assert len(segments) == 1  # m1's error bar; m2's zero error draws nothing
+    np.testing.assert_allclose(segments[0], [[-0.2, 0.3], [-0.2, 0.5]])
