@@ -1,6 +1,7 @@
 """Planners on a :class:`~centroid_gym.TabularMDP`: value iteration (hard and soft),
 greedy and Boltzmann policies, exact policy evaluation, occupancy measures, the
-support of a policy, and :func:`plan` (value iteration, or the constrained LP).
+support of a policy, and :func:`plan` (value iteration; for hard constraints, value
+iteration over the actions that avoid cost forever; the constrained LP otherwise).
 
 Every function works on dense and sparse transitions alike, vectorised over states;
 rewards and costs on terminal states count as zero (the termination convention of
@@ -373,6 +374,11 @@ def _masked_value_iteration(
     with ``T(V + c) = T(V) + gamma c``, so :func:`_iterate`'s stopping bounds hold).
     """
     r = _effective_reward(mdp, reward)
+    # A positive scale changes no optimal policy; at unit scale the stopping tolerance and
+    # greedy_policy's tie tolerance mean the same whatever the reward's units.
+    top = float(np.abs(r).max())
+    if top > 0:
+        r = r / top
     penalty = np.where(keep | ~safe[:, None], 0.0, -np.inf)
     _, Q = _iterate(mdp, r, lambda Q: _row_max(Q + penalty), tol, 100_000, "plan (budget=0)")
     return greedy_policy(Q + penalty)

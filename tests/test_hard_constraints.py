@@ -188,6 +188,13 @@ def test_terminal_states_earn_and_cost_nothing():
     np.testing.assert_array_equal(cg.plan(mdp, reward, cost=cost, budget=0)[0], [1.0, 0.0])
 
 
+def test_fast_path_ignores_the_scale_of_the_reward():
+    mdp, reward, cost = authors_grid()
+    pi = cg.plan(mdp, reward, cost=cost, budget=0)
+    for factor in (1e-12, 1e-9, 1e9, 1e12):
+        np.testing.assert_array_equal(cg.plan(mdp, reward * factor, cost=cost, budget=0), pi)
+
+
 def test_budget_above_zero_keeps_the_lp():
     # A constraint that needs a stochastic policy: the masked path could not produce it.
     mdp, reward, cost = authors_grid()
