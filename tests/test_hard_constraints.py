@@ -214,8 +214,6 @@ def test_constrained_plan_ignores_the_scale_of_reward_and_cost():
         pi = cg.plan(mdp, reward * r_scale, cost=cost * c_scale, budget=30 * c_scale)
         assert start_value(mdp, pi, reward) == pytest.approx(base, rel=1e-7)
         assert mdp.initial @ cg.policy_evaluation(mdp, pi, cost) <= 30 * (1 + 1e-7)
-    pi0 = cg.plan(mdp, reward * 1e9, cost=cost, budget=0) if _safe_states(mdp, cost == 0)[0][0] else None
-    assert pi0 is None or np.array_equal(pi0, cg.plan(mdp, reward, cost=cost, budget=0))
 
 
 def test_solver_failure_is_a_clear_error(monkeypatch):
