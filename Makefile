@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 PYTEST_ARGS ?=
 
-.PHONY: venv demo test lint bench clean
+.PHONY: venv demo test docs lint bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -18,10 +18,17 @@ venv: $(STAMP)
 
 test: $(STAMP)
 	# One BLAS thread per test worker: two workers on two cores, no oversubscription.
+	# pyproject.toml's pytest options add --markdown-docs and the README and docs/ to the
+	# test paths: every ```python fence runs too, and tests/test_docs.py builds the site.
 	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 $(BIN)/python -m pytest -n 2 $(PYTEST_ARGS)
 
 demo: $(STAMP)
 	$(BIN)/centroid-gym demo --out demo-output
+
+docs: $(STAMP)
+	# The documentation site (MkDocs Material + mkdocstrings) into site/; --strict fails on
+	# any broken link, anchor or API reference.
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --site-dir site
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
@@ -31,4 +38,4 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/speed.py
 
 clean:
-	rm -rf $(VENV) demo-output .pytest_cache
+	rm -rf $(VENV) demo-output .pytest_cache site

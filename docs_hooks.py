@@ -1,0 +1,50 @@
+"""MkDocs hooks: show the committed benchmark results as part of the site.
+
+* ``on_files`` serves ``benchmarks/results/*.png`` and ``*.md`` (full runs; ``*_quick.*``
+  are left out) under ``results/``, without a copy inside ``docs/``.
+* ``on_page_markdown`` replaces the line ``<!-- include transfer-summary -->`` of a page by
+  the README's transfer summary (the table between its ``BEGIN``/``END transfer-summary``
+  markers, which the transfer benchmark rewrites), so the site never shows a stale copy.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from mkdocs.structure.files import File, Files
+
+#: Suffixes of the result files the site serves.
+SUFFIXES = (".png", ".md")
+#: The line a page writes where the README's transfer summary goes.
+INCLUDE = "<!-- include transfer-summary -->"
+BEGIN, END = "<!-- BEGIN transfer-summary -->", "<!-- END transfer-summary -->"
+
+
+def _root(config: Any) -> Path:
+    return Path(config["config_file_path"]).parent
+
+
+def on_files(files: Files, config: Any) -> Files:
+    """Add the full benchmark results to the site under ``results/``."""
+    results = _root(config) / "benchmarks" / "results"
+    for path in sorted(results.iterdir()):
+        if path.suffix in SUFFIXES and not path.stem.endswith("_quick"):
+            files.append(File.generated(config, f"results/{path.name}", abs_src_path=str(path)))
+    return files
+
+
+def transfer_summary(readme: str) -> str:
+    """The text between the README's transfer-summary markers (each on its own line, once)."""
+    lines = readme.splitlines()
+    if lines.count(BEGIN) != 1 or lines.count(END) != 1 or lines.index(BEGIN) > lines.index(END):
+        raise ValueError(f"README.md must hold {BEGIN!r} then {END!r}, each once on its own line")
+    return "\n".join(lines[lines.index(BEGIN) + 1 : lines.index(END)]).strip("\n")
+
+
+def on_page_markdown(markdown: str, page: Any, config: Any, files: Files) -> str:
+    """Put the README's transfer summary where a page asks for it."""
+    if INCLUDE not in markdown:
+        return markdown
+    summary = transfer_summary((_root(config) / "README.md").read_text(encoding="utf-8"))
+    return markdown.replace(INCLUDE, summary)

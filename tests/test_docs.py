@@ -1,0 +1,85 @@
+"""The documentation builds and keeps its contracts.
+
+The code fences themselves run as tests through pytest-markdown-docs (``--markdown-docs``
+in the pytest options); this file checks what that plugin does not: the MkDocs site builds
+with ``--strict`` (no broken link, reference or docstring), it serves the benchmark
+figures, the README keeps the markers the transfer benchmark rewrites, and every fence
+that is not run says where its code runs instead.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+README = ROOT / "README.md"
+
+FENCE = re.compile(r"^```(\S*)([^\n]*)$", re.MULTILINE)
+
+
+def markdown_files() -> list[Path]:
+    return [README, *sorted(DOCS.rglob("*.md"))]
+
+
+def python_fences(text: str) -> list[tuple[int, str, str]]:
+    """``(line, info string, preceding prose)`` of every ```python fence opening in ``text``."""
+    fences, inside, last_close = [], False, 0
+    for m in FENCE.finditer(text):
+        if inside:
+            inside, last_close = False, m.end()
+            continue
+        inside = True
+        if m.group(1) in ("python", "py", "python3"):
+            line = text.count("\n", 0, m.start()) + 1
+            fences.append((line, m.group(2).strip(), text[last_close : m.start()]))
+    return fences
+
+
+def test_mkdocs_build_strict(tmp_path: Path) -> None:
+    """``mkdocs build --strict`` succeeds: every link, anchor and API reference resolves."""
+    site = tmp_path / "site"
+    proc = subprocess.run(
+        [sys.executable, "-m", "mkdocs", "build", "--strict", "--quiet", "--site-dir", str(site)],
+        cwd=ROOT,
+        env={**os.environ, "NO_MKDOCS_2_WARNING": "1"},
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, f"mkdocs build --strict failed:\n{proc.stdout}\n{proc.stderr}"
+    # The hook serves the full benchmark figures (not the quick ones) beside the pages.
+    figures = {p.name for p in (ROOT / "benchmarks" / "results").glob("*.png")}
+    served = {p.name for p in (site / "results").glob("*.png")}
+    assert served == {f for f in figures if not f.endswith("_quick.png")}
+    # The API reference is generated from the docstrings, not left as a ::: directive.
+    api = (site / "api" / "centroids" / "index.html").read_text(encoding="utf-8")
+    assert "estimate_centroid" in api and ":::" not in api
+    assert "Algorithms" in api  # a phrase of estimate_centroid's docstring
+
+
+def test_readme_keeps_the_transfer_summary_markers() -> None:
+    """The transfer benchmark rewrites what lies between the two markers: each is on its own line, once."""
+    lines = README.read_text(encoding="utf-8").splitlines()
+    begin = [i for i, line in enumerate(lines) if line == "<!-- BEGIN transfer-summary -->"]
+    end = [i for i, line in enumerate(lines) if line == "<!-- END transfer-summary -->"]
+    assert len(begin) == 1 and len(end) == 1 and begin[0] < end[0]
+    assert any(line.startswith("| scenario |") for line in lines[begin[0] : end[0]])
+
+
+@pytest.mark.parametrize("path", markdown_files(), ids=lambda p: str(p.relative_to(ROOT)))
+def test_fences_not_run_say_where_they_run(path: Path) -> None:
+    """A ```python notest fence is allowed only with a reason: the prose before it names the
+    benchmark or test that runs the same code."""
+    for line, info, prose in python_fences(path.read_text(encoding="utf-8")):
+        assert info in ("", "notest"), f"{path.name}:{line}: unknown fence options {info!r}"
+        if info == "notest":
+            assert re.search(r"(benchmarks|tests)/\w+\.py", prose[-400:]), (
+                f"{path.name}:{line}: a notest fence must say which benchmark or test runs its code"
+            )
