@@ -2,6 +2,8 @@
 
 * ``on_files`` serves ``benchmarks/results/*.png`` and ``*.md`` (full runs; ``*_quick.*``
   are left out) under ``results/``, without a copy inside ``docs/``.
+* ``on_page_content`` shows the Sphinx roles of the docstrings (``:func:`plan```,
+  ``:class:`~centroid_gym.Centroid```) as plain code names in the API reference.
 * ``on_page_markdown`` replaces the line ``<!-- include transfer-summary -->`` of a page by
   the README's transfer summary (the table between its ``BEGIN``/``END transfer-summary``
   markers, which the transfer benchmark rewrites), so the site never shows a stale copy.
@@ -9,6 +11,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +22,8 @@ SUFFIXES = (".png", ".md")
 #: The line a page writes where the README's transfer summary goes.
 INCLUDE = "<!-- include transfer-summary -->"
 BEGIN, END = "<!-- BEGIN transfer-summary -->", "<!-- END transfer-summary -->"
+#: A Sphinx role as Markdown renders it: ``:func:<code>~pkg.name</code>``.
+ROLE = re.compile(r":(?:func|class|meth|mod|data|attr|exc|obj):<code>(~?)([^<]+)</code>")
 
 
 def _root(config: Any) -> Path:
@@ -48,3 +53,13 @@ def on_page_markdown(markdown: str, page: Any, config: Any, files: Files) -> str
         return markdown
     summary = transfer_summary((_root(config) / "README.md").read_text(encoding="utf-8"))
     return markdown.replace(INCLUDE, summary)
+
+
+def _role(m: re.Match[str]) -> str:
+    name = m.group(2).split(".")[-1] if m.group(1) else m.group(2)
+    return f"<code>{name}</code>"
+
+
+def on_page_content(html: str, page: Any, config: Any, files: Files) -> str:
+    """Drop the Sphinx role prefixes of the docstrings (the names stay, as code)."""
+    return ROLE.sub(_role, html)

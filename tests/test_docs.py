@@ -22,6 +22,17 @@ DOCS = ROOT / "docs"
 README = ROOT / "README.md"
 
 FENCE = re.compile(r"^```(\S*)([^\n]*)$", re.MULTILINE)
+LINK = re.compile(r"\]\(((?:docs|benchmarks)/[^)#\s]+)(?:#([^)\s]+))?\)")
+HEADING = re.compile(r"^#{1,6} (.+)$", re.MULTILINE)
+#: Pages of the documentation written alongside this one; the README may link to them first.
+PENDING_PAGES = {
+    "docs/transfer.md",
+    "docs/distributed.md",
+    "docs/reliability.md",
+    "docs/classic_control.md",
+    "docs/cli.md",
+}
+CODE_BLOCK = re.compile(r"^```.*?^```", re.MULTILINE | re.DOTALL)
 
 
 def markdown_files() -> list[Path]:
@@ -71,6 +82,26 @@ def test_readme_keeps_the_transfer_summary_markers() -> None:
     end = [i for i, line in enumerate(lines) if line == "<!-- END transfer-summary -->"]
     assert len(begin) == 1 and len(end) == 1 and begin[0] < end[0]
     assert any(line.startswith("| scenario |") for line in lines[begin[0] : end[0]])
+
+
+def slug(heading: str) -> str:
+    """The anchor MkDocs' table of contents gives a heading (lower case, words joined by ``-``)."""
+    text = re.sub(r"[`*_]", "", heading).strip().lower()
+    return re.sub(r"[-\s]+", "-", re.sub(r"[^\w\s-]", "", text))
+
+
+def test_readme_links_resolve() -> None:
+    """The README is not built by MkDocs: its links into docs/ and benchmarks/ are checked here
+    (file and anchor), except for the pages still being written elsewhere."""
+    for target, anchor in LINK.findall(README.read_text(encoding="utf-8")):
+        path = ROOT / target
+        if target in PENDING_PAGES and not path.exists():
+            continue
+        assert path.exists(), f"README links to {target}, which does not exist"
+        if anchor:
+            prose = CODE_BLOCK.sub("", path.read_text(encoding="utf-8"))
+            anchors = {slug(h) for h in HEADING.findall(prose)}
+            assert anchor in anchors, f"README links to {target}#{anchor}; headings: {sorted(anchors)}"
 
 
 @pytest.mark.parametrize("path", markdown_files(), ids=lambda p: str(p.relative_to(ROOT)))
