@@ -16,6 +16,9 @@ theme:
 # Serves the benchmark figures and result tables of benchmarks/results/ under results/ (no copies in docs/).
 hooks:
   - docs_hooks.py
+# The result tables are linked from the benchmark pages, not listed in the navigation.
+not_in_nav: |
+  /results/*.md
 
 markdown_extensions:
   - admonition
