@@ -106,11 +106,12 @@ def test_readme_links_resolve() -> None:
 
 @pytest.mark.parametrize("path", markdown_files(), ids=lambda p: str(p.relative_to(ROOT)))
 def test_fences_not_run_say_where_they_run(path: Path) -> None:
-    """A ```python notest fence is allowed only with a reason: the prose before it names the
-    benchmark or test that runs the same code."""
+    """A ```python notest fence is allowed only with a reason: the prose just before it names the
+    benchmark or test that runs the same code (``benchmarks/....py``, ``tests/....py`` or
+    ``centroid-gym bench``)."""
     for line, info, prose in python_fences(path.read_text(encoding="utf-8")):
         assert info in ("", "notest"), f"{path.name}:{line}: unknown fence options {info!r}"
         if info == "notest":
-            assert re.search(r"(benchmarks|tests)/\w+\.py", prose[-400:]), (
+            assert re.search(r"(benchmarks|tests)/[\w/]+\.py|centroid-gym bench", prose[-600:]), (
                 f"{path.name}:{line}: a notest fence must say which benchmark or test runs its code"
             )
