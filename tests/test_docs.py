@@ -69,6 +69,12 @@ def test_mkdocs_build_strict(tmp_path: Path) -> None:
     figures = {p.name for p in (ROOT / "benchmarks" / "results").glob("*.png")}
     served = {p.name for p in (site / "results").glob("*.png")}
     assert served == {f for f in figures if not f.endswith("_quick.png")}
+    # The benchmarks page shows the README's transfer summary, whatever the benchmark last wrote there.
+    page = (site / "benchmarks" / "index.html").read_text(encoding="utf-8")
+    readme = README.read_text(encoding="utf-8")
+    summary = readme.split("<!-- BEGIN transfer-summary -->")[1].split("<!-- END transfer-summary -->")[0]
+    first_scenario = summary.strip().splitlines()[2].split("|")[1].strip()
+    assert "include transfer-summary" not in page and f"<td>{first_scenario}</td>" in page
     # The API reference is generated from the docstrings, not left as a ::: directive.
     api = (site / "api" / "centroids" / "index.html").read_text(encoding="utf-8")
     assert "estimate_centroid" in api and ":::" not in api
