@@ -8,7 +8,7 @@ agents) with that reward in a changed environment.
 from importlib.metadata import PackageNotFoundError, version
 
 # Reward centroids, the reward wrapper and agents (agents, centroids, wrappers).
-from centroid_gym.agents import QLearning, sb3_policy_table, train_sb3
+from centroid_gym.agents import EpisodeReturns, QLearning, evaluate_returns, sb3_policy_table, train_sb3
 
 # Expert demonstrations (behavior, data, recording, states): experts, datasets, recording.
 from centroid_gym.behavior import expert_policy
@@ -66,6 +66,7 @@ __all__ = [
     "ConvergenceWarning",
     "DatasetError",
     "Demonstrations",
+    "EpisodeReturns",
     "Estimate",
     "ExpertRecorder",
     "QLearning",
@@ -77,6 +78,7 @@ __all__ = [
     "constrained_plan",
     "constraint_violation",
     "estimate_centroid",
+    "evaluate_returns",
     "exact_centroid",
     "expected_cost",
     "expected_suboptimality",
@@ -104,3 +106,8 @@ __all__ = [
     "value_iteration",
     "visit_probability",
 ]
+
+# The environment suite registers its ids (namespace ``centroid_gym/``) when imported, so
+# ``import centroid_gym`` alone makes ``gym.make("centroid_gym/GridWorld-v0")`` work. Last:
+# centroid_envs imports the names above.
+import centroid_envs  # noqa: F401

@@ -16,23 +16,32 @@ return while the agent learns from the centroid)::
     env = cg.CentroidReward(Monitor(target_env), centroid)
     model = cg.train_sb3("dqn", env, total_timesteps=50_000, seed=0)
     pi = cg.sb3_policy_table(model, env)
+
+With that order SB3's ``evaluate_policy`` and ``EvalCallback`` report the *true*
+(environment) return, while the agent optimises the centroid: :func:`evaluate_returns`
+gives both per episode, and ``policy_value`` on ``pi`` gives both exactly.
 """
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import math
-from collections.abc import Callable
-from typing import Any
+from collections.abc import Callable, Iterator
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
 from centroid_gym._checks import check_int, check_positive, describe
+from centroid_gym._progress import progress_bar, show_progress
 from centroid_gym.planning import greedy_policy
 from centroid_gym.states import StateFn, state_mapper
 
-__all__ = ["QLearning", "sb3_policy_table", "train_sb3"]
+__all__ = ["EpisodeReturns", "QLearning", "evaluate_returns", "sb3_policy_table", "train_sb3"]
+
+logger = logging.getLogger(__name__)
 
 
 class QLearning:
@@ -111,13 +120,14 @@ class QLearning:
         self.initial_q = float(initial_q)
         self.state_fn = state_fn
 
-    def learn(self, env: gym.Env, total_steps: int, *, seed: int) -> QLearning:
+    def learn(self, env: gym.Env, total_steps: int, *, seed: int, progress: bool | None = None) -> QLearning:
         """Interact with ``env`` for ``total_steps`` steps and learn ``q_``.
 
         The first reset uses ``seed``; later episodes continue the environment's random
         stream. Exploration draws from ``numpy.random.default_rng(seed)``: the same seed
         and environment give the same ``q_``, bit for bit. Episodes still running at the
-        end are left unfinished. Calling ``learn`` again starts afresh.
+        end are left unfinished. Calling ``learn`` again starts afresh. ``progress``:
+        a bar over the steps (``None``: on a terminal only, see the command line's rule).
 
         Returns:
             ``self``.
@@ -143,8 +153,10 @@ class QLearning:
         n_episodes = 0
         obs, _ = env.reset(seed=seed)
         s = to_state(obs)
+        bar = progress_bar(total=total_steps, desc="q-learning", progress=progress, unit="step")
         for step in range(total_steps):
             if step % block == 0:
+                bar.update(min(block, total_steps - step))
                 u_explore = rng.random(block).tolist()
                 u_action = rng.integers(A, size=block).tolist()
                 u_tie = rng.random(block).tolist()
@@ -176,6 +188,7 @@ class QLearning:
                 s = to_state(obs)
             else:
                 s = s_next
+        bar.close()
         self.q_ = np.array(q, dtype=np.float64)
         self.visits_ = np.array(visits, dtype=np.int64)
         self.n_steps_ = total_steps
@@ -205,37 +218,162 @@ def _sb3_algorithm(algo: Any) -> type:
     raise TypeError(f"algo must be an algorithm name or an SB3 algorithm class, got {describe(algo)}")
 
 
+@contextlib.contextmanager
+def _torch_threads(n: int | None) -> Iterator[None]:
+    """Run the block with ``torch.set_num_threads(n)``, then restore the old setting."""
+    if n is None:
+        yield
+        return
+    import torch
+
+    old = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(old)
+
+
 def train_sb3(
     algo: Any,
     env: gym.Env,
     *,
     total_timesteps: int,
-    seed: int,
+    seed: int | None = None,
     policy: str = "MlpPolicy",
     device: str = "cpu",
+    verbose: int = 0,
+    callback: Any = None,
+    progress_bar: bool | None = None,
+    log_interval: int | None = None,
+    tb_log_name: str | None = None,
+    torch_threads: int | None = 1,
     **kwargs: Any,
 ) -> Any:
     """Train a Stable-Baselines3 algorithm on ``env`` (typically
-    ``CentroidReward(Monitor(target_env), centroid)``).
+    ``CentroidReward(Monitor(target_env), centroid)``): ``cls(policy, env, ...)`` then
+    ``model.learn(total_timesteps, ...)``, with SB3's own options passed where SB3 takes
+    them.
 
     Args:
         algo: ``"dqn"``, ``"ppo"``, ``"a2c"`` or any SB3 algorithm class.
         env: the environment (or an SB3 ``VecEnv``).
         total_timesteps: environment steps, >= 1.
-        seed: seeds SB3 (torch, numpy and the environment, through ``set_random_seed``).
+        seed: seeds SB3 (torch, numpy and the environment, through ``set_random_seed``);
+            ``None``, SB3's default, leaves them unseeded.
         policy: the SB3 policy name.
         device: torch device (``"cpu"`` by default: small MLPs gain nothing from a GPU).
-        **kwargs: hyper-parameters for the algorithm's constructor.
+        verbose: SB3's verbosity (constructor), 0 by default.
+        callback: SB3 callback(s) for ``learn()`` (``EvalCallback``, a list, ...).
+        progress_bar: SB3's progress bar in ``learn()``; ``None``: shown on a terminal,
+            off in pipes and when ``CI`` is set.
+        log_interval, tb_log_name: passed to ``learn()`` when given (SB3's defaults
+            otherwise); ``tensorboard_log`` goes to the constructor through ``kwargs``.
+        torch_threads: torch's CPU threads while learning, restored afterwards. ``1`` by
+            default: for the small MLPs of tabular tasks more threads only add
+            synchronisation (5,000 DQN steps took 72 s with 2 threads and 23 s with 1 on a
+            2-core machine). ``None`` leaves torch's setting alone.
+        **kwargs: hyper-parameters for the algorithm's constructor (``gamma``,
+            ``learning_rate``, ``tensorboard_log``, ...).
 
     Returns:
         The trained SB3 model.
     """
     cls = _sb3_algorithm(algo)
     total_timesteps = check_int(total_timesteps, name="total_timesteps", minimum=1)
-    seed = check_int(seed, name="seed", minimum=0)
-    model = cls(policy, env, seed=seed, device=device, verbose=0, **kwargs)
-    model.learn(total_timesteps=total_timesteps)
+    if seed is not None:
+        seed = check_int(seed, name="seed", minimum=0)
+    verbose = check_int(verbose, name="verbose", minimum=0)
+    if torch_threads is not None:
+        torch_threads = check_int(torch_threads, name="torch_threads", minimum=1)
+    learn_kwargs: dict[str, Any] = {"callback": callback, "progress_bar": show_progress(progress_bar)}
+    if log_interval is not None:
+        learn_kwargs["log_interval"] = check_int(log_interval, name="log_interval", minimum=1)
+    if tb_log_name is not None:
+        if not isinstance(tb_log_name, str):
+            raise TypeError(f"tb_log_name must be a string, got {describe(tb_log_name)}")
+        learn_kwargs["tb_log_name"] = tb_log_name
+    logger.debug("%s: %d steps, %s torch threads", cls.__name__, total_timesteps, torch_threads)
+    with _torch_threads(torch_threads):
+        model = cls(policy, env, seed=seed, device=device, verbose=verbose, **kwargs)
+        model.learn(total_timesteps=total_timesteps, **learn_kwargs)
     return model
+
+
+class EpisodeReturns(NamedTuple):
+    """Per-episode returns of a policy in a ``CentroidReward`` environment, under both rewards."""
+
+    centroid: np.ndarray
+    """``(n,)`` float64: the undiscounted return under the centroid (what the agent optimises)."""
+    original: np.ndarray
+    """``(n,)`` float64: the undiscounted return under the environment's own reward."""
+    lengths: np.ndarray
+    """``(n,)`` int64: the number of steps of each episode."""
+
+
+def evaluate_returns(
+    model: Any,
+    env: gym.Env,
+    *,
+    n_episodes: int = 10,
+    deterministic: bool = True,
+    seed: int | None = None,
+    max_steps: int = 100_000,
+) -> EpisodeReturns:
+    """Run ``model`` for ``n_episodes`` episodes in ``env`` and return each episode's
+    return under the centroid *and* under the environment's own reward.
+
+    ``env`` is a :class:`~centroid_gym.CentroidReward` environment (possibly inside other
+    wrappers that keep its reward and ``info``): the reward ``step`` returns is the
+    centroid's and ``info["original_reward"]`` the environment's. SB3's
+    ``evaluate_policy`` reports only one of them (the true one when ``Monitor`` sits
+    inside the reward wrapper); this reports both.
+
+    Args:
+        model: anything with SB3's ``predict(obs, deterministic=...) -> (action, state)``.
+        env: the environment (not a ``VecEnv``).
+        n_episodes: episodes to run, >= 1.
+        deterministic: passed to ``predict``.
+        seed: seed of the first reset (later episodes continue the env's stream).
+        max_steps: refuse to run an episode longer than this (an env without a time
+            limit and a policy that never ends it).
+
+    Raises:
+        ValueError: if ``env`` reports no ``original_reward`` (no ``CentroidReward`` in it),
+            or an episode exceeds ``max_steps``.
+    """
+    n_episodes = check_int(n_episodes, name="n_episodes", minimum=1)
+    max_steps = check_int(max_steps, name="max_steps", minimum=1)
+    if not hasattr(model, "predict"):
+        raise TypeError(f"model must have predict(obs, deterministic=...), got {describe(model)}")
+    centroid = np.zeros(n_episodes)
+    original = np.zeros(n_episodes)
+    lengths = np.zeros(n_episodes, dtype=np.int64)
+    for i in range(n_episodes):
+        obs, _ = env.reset(seed=seed if i == 0 else None)
+        done = False
+        while not done:
+            if lengths[i] >= max_steps:
+                raise ValueError(
+                    f"episode {i} ran past max_steps={max_steps}; raise max_steps or add a time limit"
+                )
+            action, _ = model.predict(obs, deterministic=deterministic)
+            obs, r, terminated, truncated, info = env.step(_as_action(action))
+            if "original_reward" not in info:
+                raise ValueError(
+                    "env must be a CentroidReward environment: its step info has no 'original_reward'"
+                )
+            centroid[i] += float(r)
+            original[i] += float(info["original_reward"])
+            lengths[i] += 1
+            done = terminated or truncated
+    return EpisodeReturns(centroid, original, lengths)
+
+
+def _as_action(action: Any) -> Any:
+    """SB3's ``predict`` returns a 0-d (or 1-element) array for one observation: an int."""
+    arr = np.asarray(action)
+    return int(arr.reshape(-1)[0]) if arr.dtype.kind in "iu" and arr.size == 1 else action
 
 
 def sb3_policy_table(model: Any, env: gym.Env | None = None, *, deterministic: bool = True) -> np.ndarray:

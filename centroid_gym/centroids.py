@@ -47,12 +47,22 @@ which such a state is no longer terminal, and then it gets the agnostic value.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
+from centroid_gym._archive import (
+    DEFAULT_MAX_BYTES,
+    ArchiveReader,
+    DatasetError,
+    compress_level,
+    library_version,
+    smallest_unsigned,
+    write_archive,
+)
 from centroid_gym._checks import (
     PROB_ATOL,
     check_choice,
@@ -180,6 +190,103 @@ class Centroid:
             f"Centroid(model={self.model!r}, n_states={self.n_states}, n_actions={self.n_actions}, "
             f"{kind}{count}, support={int(self.support.sum())}/{self.n_states}, pi_min={self.pi_min:g})"
         )
+
+    # -- files -------------------------------------------------------------------------
+    # Not fields: the header's format name and the newest schema version this library reads.
+    _FORMAT_NAME = "centroid-gym.centroid"
+    _SCHEMA_VERSION = 1
+
+    def save(self, path: str | os.PathLike[str], *, compress: bool | int = False) -> None:
+        """Write the centroid to one file at ``path`` (``.npz`` is customary), in the
+        archive format of :meth:`Demonstrations.save <centroid_gym.Demonstrations.save>`.
+
+        A zip of ``header.json`` (format name, schema version, library version, sizes and
+        the scalar fields) and one ``.npy`` member per array: ``reward`` and ``policy`` as
+        float64, ``support`` as bytes, ``counts`` in the narrowest unsigned dtype. No
+        pickle; every member carries a CRC checked on load; the file is written to a
+        temporary file beside ``path`` and renamed over it, so an interrupted save leaves
+        the old file or none. The same centroid always gives the same bytes.
+
+        Args:
+            path: where to write.
+            compress: deflate the arrays: ``True`` at the default zlib level, or a level 1-9.
+        """
+        level = compress_level(compress)
+        header = {
+            "format": self._FORMAT_NAME,
+            "schema_version": self._SCHEMA_VERSION,
+            "library_version": library_version(),
+            "n_states": self.n_states,
+            "n_actions": self.n_actions,
+            "model": self.model,
+            "pi_min": self.pi_min,
+            "first_visit": self.first_visit,
+            "exact": self.exact,
+            "n_episodes": self.n_episodes,
+        }
+        top = int(self.counts.max()) if self.counts.size else 0
+        arrays = {
+            "reward": self.reward,
+            "policy": self.policy,
+            "support": self.support.view(np.uint8),
+            "counts": self.counts.astype(smallest_unsigned(top)),
+        }
+        write_archive(path, header, arrays, compress_level=level)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str], *, max_bytes: int | None = DEFAULT_MAX_BYTES) -> Centroid:
+        """Read a centroid written by :meth:`save`.
+
+        Args:
+            path: the file.
+            max_bytes: the most bytes its arrays may take once read (8 GiB by default,
+                as for datasets); a file declaring more is refused before anything is
+                allocated. ``None`` removes the limit.
+
+        Raises:
+            FileNotFoundError: if there is no file at ``path``.
+            DatasetError: if the file is not a centroid file (a dataset, another zip,
+                any other file), is truncated or corrupted (checksums are verified),
+                holds arrays that do not make a valid :class:`Centroid`, or was written
+                with a newer schema version than this library reads.
+        """
+        with ArchiveReader(
+            path,
+            format_name=cls._FORMAT_NAME,
+            schema_version=cls._SCHEMA_VERSION,
+            what="a centroid file",
+            required=("reward", "policy", "support", "counts"),
+            max_bytes=max_bytes,
+        ) as archive:
+            S = archive.header_int("n_states", minimum=1)
+            A = archive.header_int("n_actions", minimum=1)
+            archive.check_table(4 * S * A, what="centroid arrays")  # reward, policy, counts, support
+            reward = archive.read_array("reward", (S, A), kind="f")
+            policy = archive.read_array("policy", (S, A), kind="f")
+            support = archive.read_array("support", (S,), kind="u")
+            counts = archive.read_array("counts", (S, A), kind="u")
+            h = archive.header
+            if support.size and support.max() > 1:
+                raise DatasetError(f"{archive.path!r}: member support.npy must hold 0 or 1 only")
+            flags = {k: h.get(k) for k in ("first_visit", "exact")}
+            bad = [k for k, v in flags.items() if not isinstance(v, bool)]
+            if bad:
+                raise DatasetError(
+                    f"{archive.path!r}: header {bad[0]} must be true or false, got {h.get(bad[0])!r}"
+                )
+            try:
+                return cls(
+                    reward=reward,
+                    model=h.get("model"),
+                    support=support.astype(bool),
+                    policy=policy,
+                    counts=counts,
+                    pi_min=h.get("pi_min"),
+                    n_episodes=archive.header_int("n_episodes"),
+                    **flags,
+                )
+            except (TypeError, ValueError) as exc:
+                raise DatasetError(f"{archive.path!r} holds an invalid centroid: {exc}") from exc
 
 
 # -- the closed forms ---------------------------------------------------------------------

@@ -12,9 +12,11 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 import warnings
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -438,7 +440,8 @@ class Demonstrations:
                 records its spec; ``recover_environment`` re-creates it).
             rewards: optional ``(T,)`` rewards to store; demonstrations carry none,
                 so zeros are stored by default.
-            data_format: Minari storage, ``"hdf5"`` (default) or ``"arrow"``.
+            data_format: Minari storage, ``"hdf5"`` (default) or ``"arrow"`` (both
+                installed by the ``minari`` extra).
             **minari_kwargs: passed to ``minari.create_dataset_from_buffers``
                 (``author``, ``description``, ``algorithm_name``, ...).
 
@@ -446,7 +449,7 @@ class Demonstrations:
             ValueError: if the dataset has no ``final_states``/``terminated`` (build it
                 with the recorder, or pass them), has empty episodes (Minari cannot hold
                 them), or ``rewards`` has the wrong shape; Minari's own error if the id
-                is taken.
+                is taken. A failed call leaves no dataset folder behind.
         """
         import minari
         from gymnasium import spaces
@@ -493,21 +496,36 @@ class Demonstrations:
         kwargs.update(minari_kwargs)
         if data_format is not None:
             kwargs["data_format"] = data_format
-        with warnings.catch_warnings():
-            # Minari nags about every optional field left unset (author, permalink, ...).
-            warnings.filterwarnings("ignore", message=".*is set to None", category=UserWarning)
-            warnings.filterwarnings("ignore", message="env_spec is None", category=UserWarning)
-            dataset = minari.create_dataset_from_buffers(
-                dataset_id,
-                buffers,
-                env=env,
-                observation_space=spaces.Discrete(self.n_states),
-                action_space=spaces.Discrete(self.n_actions),
-                **kwargs,
-            )
         extra = {"schema_version": SCHEMA_VERSION, "n_states": self.n_states, "n_actions": self.n_actions,
                  "metadata": self.metadata}
-        dataset.storage.update_metadata({MINARI_KEY: json.dumps(extra)})
+        # Minari creates the dataset's folder first and writes into it: on any failure,
+        # remove what this call created (the topmost new folder), never an existing one.
+        from minari.storage import get_dataset_path
+
+        created = Path(get_dataset_path(dataset_id))
+        if created.exists():
+            created = None  # Minari refuses a taken id before writing anything
+        else:
+            while not created.parent.exists():
+                created = created.parent
+        try:
+            with warnings.catch_warnings():
+                # Minari nags about every optional field left unset (author, permalink, ...).
+                warnings.filterwarnings("ignore", message=".*is set to None", category=UserWarning)
+                warnings.filterwarnings("ignore", message="env_spec is None", category=UserWarning)
+                dataset = minari.create_dataset_from_buffers(
+                    dataset_id,
+                    buffers,
+                    env=env,
+                    observation_space=spaces.Discrete(self.n_states),
+                    action_space=spaces.Discrete(self.n_actions),
+                    **kwargs,
+                )
+            dataset.storage.update_metadata({MINARI_KEY: json.dumps(extra)})
+        except BaseException:
+            if created is not None:
+                shutil.rmtree(created, ignore_errors=True)
+            raise
         return dataset
 
     @staticmethod

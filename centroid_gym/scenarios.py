@@ -77,6 +77,9 @@ class EnvConfig:
     """Keyword options of the environment."""
     minigrid: bool = False
     """Wrap in ``centroid_envs.MiniGridTabular`` (a ``Discrete`` MiniGrid with a model)."""
+    layout_seed: int | None = None
+    """With ``minigrid``: the seed that fixes a layout drawn at random on each reset
+    (``MiniGrid-FourRooms-v0``); ``None`` for fixed layouts."""
 
 
 def make_env(config: EnvConfig) -> gym.Env:
@@ -87,7 +90,7 @@ def make_env(config: EnvConfig) -> gym.Env:
     if config.minigrid:
         from centroid_envs import MiniGridTabular
 
-        env = MiniGridTabular(env)
+        env = MiniGridTabular(env, seed=config.layout_seed)
     return env
 
 

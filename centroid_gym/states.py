@@ -81,33 +81,64 @@ def state_mapper(
     return _custom_mapper(env, state_fn, n_states), n_states
 
 
-def _discrete_mapper(n: int, start: int) -> Callable[[Any], int]:
-    def to_state(obs: Any) -> int:
+class _DiscreteMapper:
+    """``obs - start`` checked to lie in ``[0, n)``: a class, not a closure, so the
+    wrappers that hold one pickle with plain :mod:`pickle`."""
+
+    __slots__ = ("n", "start")
+
+    def __init__(self, n: int, start: int) -> None:
+        self.n, self.start = n, start
+
+    def __getstate__(self) -> tuple[int, int]:
+        return self.n, self.start
+
+    def __setstate__(self, state: tuple[int, int]) -> None:
+        self.n, self.start = state
+
+    def __call__(self, obs: Any) -> int:
         try:
-            s = operator.index(obs) - start
+            s = operator.index(obs) - self.start
         except TypeError:
             msg = f"observation must be an integer of the Discrete space, got {describe(obs)}"
             raise TypeError(msg) from None
-        if not 0 <= s < n:
-            raise ValueError(
-                f"observation must lie in the Discrete space [{start}, {start + n}), got {obs!r}"
-            )
+        if not 0 <= s < self.n:
+            lo, hi = self.start, self.start + self.n
+            raise ValueError(f"observation must lie in the Discrete space [{lo}, {hi}), got {obs!r}")
         return s
 
-    return to_state
 
+class _CustomMapper:
+    """``state_fn(env, obs)`` checked to be an integer in ``[0, n)``. It pickles when
+    ``state_fn`` does (a module-level function does; a lambda does not)."""
 
-def _custom_mapper(env: Any, state_fn: StateFn, n: int) -> Callable[[Any], int]:
-    def to_state(obs: Any) -> int:
-        s = state_fn(env, obs)
+    __slots__ = ("env", "n", "state_fn")
+
+    def __init__(self, env: Any, state_fn: StateFn, n: int) -> None:
+        self.env, self.state_fn, self.n = env, state_fn, n
+
+    def __getstate__(self) -> tuple[Any, StateFn, int]:
+        return self.env, self.state_fn, self.n
+
+    def __setstate__(self, state: tuple[Any, StateFn, int]) -> None:
+        self.env, self.state_fn, self.n = state
+
+    def __call__(self, obs: Any) -> int:
+        s = self.state_fn(self.env, obs)
         if isinstance(s, bool) or not isinstance(s, int | np.integer):
             if isinstance(s, np.ndarray) and s.shape == () and np.issubdtype(s.dtype, np.integer):
                 s = s.item()
             else:
                 raise TypeError(f"state_fn must return an integer state, got {describe(s)}")
         s = int(s)
-        if not 0 <= s < n:
-            raise ValueError(f"state_fn returned state {s}, outside [0, {n}) (n_states = {n})")
+        if not 0 <= s < self.n:
+            raise ValueError(f"state_fn returned state {s}, outside [0, {self.n}) (n_states = {self.n})")
         return s
 
-    return to_state
+
+def _discrete_mapper(n: int, start: int) -> Callable[[Any], int]:
+    return _DiscreteMapper(n, start)
+
+
+def _custom_mapper(env: Any, state_fn: StateFn, n: int) -> Callable[[Any], int]:
+    return _CustomMapper(env, state_fn, n)

@@ -4,7 +4,11 @@
 any ``(S, A)`` array) to an agent that learns in an environment, typically the changed
 environment ``M'`` of a transfer. The environment's own reward stays visible in
 ``info["original_reward"]``; place Stable-Baselines3's ``Monitor`` (or any evaluation
-wrapper) *inside* this one to log the true return.
+wrapper) *inside* this one to log the true return. At the end of each episode the
+centroid's return is in ``info["centroid_episode"]`` (``{"r": return, "l": length}``,
+Monitor's keys), so both returns are at hand. The wrapper pickles (plain :mod:`pickle`)
+when its environment and ``state_fn`` do, and ``env.spec.to_json()`` works with the
+default mapper (the reward is recorded as nested lists).
 """
 
 from __future__ import annotations
@@ -32,7 +36,11 @@ class CentroidReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
     action and earns nothing, exactly the termination convention of
     :mod:`centroid_gym.mdp` under which the planners value the same reward. The
     environment's reward is kept in ``info["original_reward"]`` (the info dict of the
-    inner environment, updated in place).
+    inner environment, updated in place). When a step terminates or truncates the
+    episode, ``info["centroid_episode"] = {"r": R, "l": n}`` holds the undiscounted sum
+    ``R`` of the rewards this wrapper returned since the last reset and the number ``n``
+    of steps (the keys of SB3's ``Monitor``, which reports the *original* return in
+    ``info["episode"]`` when it sits inside).
 
     Args:
         env: an environment with a ``Discrete`` action space.
@@ -52,7 +60,6 @@ class CentroidReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def __init__(
         self, env: gym.Env, reward: Centroid | np.ndarray, *, state_fn: StateFn | None = None
     ) -> None:
-        gym.utils.RecordConstructorArgs.__init__(self, reward=reward, state_fn=state_fn)
         gym.Wrapper.__init__(self, env)
         if not isinstance(env.action_space, spaces.Discrete):
             raise TypeError(
@@ -79,6 +86,10 @@ class CentroidReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
         # (the same rule as state_mapper's), saving a function call on every step.
         obs_start = int(env.observation_space.start) if state_fn is None else None
         self._consts = (table.tolist(), int(env.action_space.start), n_actions, obs_start, n_states)
+        # The spec records the table as nested lists (the same ones), so env.spec.to_json()
+        # and gym.make(env.spec) work; arrays and Centroids are not JSON.
+        gym.utils.RecordConstructorArgs.__init__(self, reward=self._consts[0], state_fn=state_fn)
+        self._episode = [0.0, 0]  # the centroid return and length of the running episode
 
     @property
     def reward_table(self) -> np.ndarray:
@@ -94,6 +105,7 @@ class CentroidReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
         """Reset the environment and remember the state of the first observation."""
         obs, info = self.env.reset(seed=seed, options=options)
         self._state = self._to_state(obs)
+        self._episode = [0.0, 0]
         return obs, info
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
@@ -122,7 +134,18 @@ class CentroidReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
             if not 0 <= nxt < n_states:
                 self._to_state(obs)  # raises the mapper's error naming the observation
             self._state = nxt
-        return obs, rows[s][a], terminated, truncated, info
+        r = rows[s][a]
+        episode = self._episode
+        episode[0] += r
+        episode[1] += 1
+        if terminated or truncated:
+            info["centroid_episode"] = {"r": episode[0], "l": episode[1]}
+        return obs, r, terminated, truncated, info
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """Unpickle; the table stays read-only (numpy unpickles arrays writable)."""
+        self.__dict__.update(state)
+        self._table.setflags(write=False)
 
     def __repr__(self) -> str:
         S, A = self._table.shape

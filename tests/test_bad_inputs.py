@@ -468,7 +468,7 @@ CASES: list[tuple[str, Callable[[Path], object], type[BaseException], str]] = [
         "cli collect 0 episodes",
         lambda t: cli("collect", "FrozenLake-v1", "--episodes", "0", "--out", str(t / "d.npz")),
         CLIFailure,
-        "n_episodes must be an integer >= 1",
+        "argument --episodes: must be an integer >= 1, got '0'",
     ),
     (
         "cli collect unknown env",

@@ -44,9 +44,9 @@ def test_collect_estimate_transfer_round_trip(tmp_path, capsys):
 
     reward_file = tmp_path / "reward.npz"
     assert main(["estimate", str(data), "--model", "birl", "--out", str(reward_file)]) == 0
-    with np.load(reward_file, allow_pickle=False) as z:
-        np.testing.assert_array_equal(z["reward"], estimate_centroid(demos, model="birl").reward)
-        assert json.loads(str(z["metadata"]))["model"] == "birl"
+    saved = cg.Centroid.load(reward_file)
+    np.testing.assert_array_equal(saved.reward, estimate_centroid(demos, model="birl").reward)
+    assert saved.model == "birl" and saved.n_episodes == 3
 
     table = tmp_path / "t.md"
     code = main(["transfer", "--source", "centroid_gym/GridWorld-v0", "--source-kwargs", GRID3,
@@ -89,19 +89,25 @@ def test_bench_runs_a_benchmark_script(tmp_path):
          "--env-kwargs"),
         (["collect", "centroid_gym/GridWorld-v0", "--policy", "nope.npy", "--out", "d.npz"], "--policy"),
         (["transfer", "--source", "centroid_gym/GridWorld-v0"], "--scenario"),
-        (["collect", "centroid_gym/GridWorld-v0", "--episodes", "0", "--out", "d.npz"], "n_episodes"),
+        (["collect", "centroid_gym/GridWorld-v0", "--episodes", "0", "--out", "d.npz"], "--episodes"),
         (["transfer", "--scenario", "opt-reversed", "--seeds", "0"], "--seeds"),
         (["transfer", "--scenario", "opt-reversed", "--source", "FrozenLake-v1", "--budget", "0"],
-         "--source, --budget"),
+         "--source"),
+        (["transfer", "--scenario", "opt-reversed", "--budget", "0"], "--budget"),
         (["transfer", "--source", "FrozenLake-v1", "--target", "FrozenLake-v1", "--model", "opt",
-          "--episodes", "0"], "n_episodes"),
+          "--episodes", "0"], "--episodes"),
     ],
 )
-def test_errors_are_one_line_and_exit_1(tmp_path, monkeypatch, capsys, argv, needle):
+def test_errors_are_one_line_and_exit_2(tmp_path, monkeypatch, capsys, argv, needle):
     monkeypatch.chdir(tmp_path)
-    assert main(argv) == 1
+    try:
+        status = main(argv)
+    except SystemExit as exc:  # refused by argparse: usage line, then the error line
+        status = exc.code
+    assert status == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and err.startswith(f"centroid-gym {argv[0]}: error:") and needle in err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith(f"centroid-gym {argv[0]}: error:") and needle in last
     assert "Traceback" not in err
 
 
@@ -114,3 +120,134 @@ def test_help_everywhere(capsys, command):
         main([*command, "--help"])
     assert exc.value.code == 0
     assert "usage: centroid-gym" in capsys.readouterr().out
+
+
+def test_help_shows_every_default_and_every_option_has_help(monkeypatch):
+    import argparse
+
+    from centroid_gym.cli import _parser
+
+    monkeypatch.setenv("COLUMNS", "1000")  # no line breaks inside "(default: ...)"
+
+    parser = _parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for name, p in sub.choices.items():
+        text = p.format_help()
+        for action in p._actions:
+            assert action.help, f"{name} {action.option_strings or action.dest} has no help text"
+            if action.default not in (None, False, argparse.SUPPRESS) and action.option_strings:
+                assert f"(default: {action.default})" in " ".join(text.split()), (name, action.dest)
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0 and capsys.readouterr().out.strip() == f"centroid-gym {cg.__version__}"
+
+
+# -- the defects of the hardening audit: one line, the right status, no traceback ---------
+def _absurd_dataset(t):
+    from centroid_gym._archive import write_archive
+
+    header = {"format": "centroid-gym.demonstrations", "schema_version": 1, "n_states": 10**12,
+              "n_actions": 10**3, "n_episodes": 1, "n_transitions": 1, "metadata": {}}
+    arrays = {"states": np.zeros(1, np.uint8), "actions": np.zeros(1, np.uint8),
+              "episode_starts": np.array([0, 1], np.uint8)}
+    write_archive(t / "absurd.npz", header, arrays)
+    return str(t / "absurd.npz")
+
+
+def _a_file(t):
+    (t / "plain").write_text("not a folder")
+    return str(t / "plain" / "results")
+
+
+CLI_DEFECTS = [
+    ("unknown env id", lambda t: ["transfer", "--source", "NoSuchEnv-v0", "--target", "FrozenLake-v1",
+                                  "--model", "opt"], 2, "cannot make environment 'NoSuchEnv-v0'"),
+    ("deprecated env id", lambda t: ["collect", "CliffWalking-v0", "--out", str(t / "d.npz")], 2,
+     "'CliffWalking-v0' is deprecated"),
+    ("source and target spaces differ", lambda t: ["transfer", "--source", "FrozenLake-v1", "--target",
+                                                   "CliffWalking-v1", "--model", "opt"], 2,
+     "source and target have different state or action spaces: FrozenLake-v1 has 16 states"),
+    ("bench into a folder that cannot exist", lambda t: ["bench", "sample-complexity", "--quick", "--out",
+                                                         _a_file(t)], 2, "is not a writable folder"),
+    ("dataset with absurd sizes", lambda t: ["estimate", _absurd_dataset(t), "--model", "opt", "--out",
+                                             str(t / "c.npz")], 2, "count table"),
+    ("MiniGrid without --minigrid", lambda t: ["collect", "MiniGrid-Empty-5x5-v0", "--out", str(t / "d.npz")],
+     2, "add --minigrid"),
+    ("random layout without a seed", lambda t: ["collect", "MiniGrid-FourRooms-v0", "--minigrid", "--out",
+                                                str(t / "d.npz")], 2, "pass --layout-seed N"),
+    ("layout seed without MiniGrid", lambda t: ["collect", "FrozenLake-v1", "--layout-seed", "1", "--out",
+                                                str(t / "d.npz")], 2, "--layout-seed"),
+    ("a dataset given as a centroid", lambda t: ["transfer", "--centroid", _absurd_dataset(t), "--target",
+                                                 "FrozenLake-v1"], 2, "is not a centroid file"),
+    ("--demos without --model", lambda t: ["transfer", "--demos", "d.npz", "--target", "FrozenLake-v1"], 2,
+     "--demos needs --model"),
+    ("a learner under a budget", lambda t: ["transfer", "--centroid", "c.npz", "--target", "FrozenLake-v1",
+                                            "--agent", "qlearning", "--budget", "1"], 2, "--budget needs"),
+    ("scenario options with a file", lambda t: ["transfer", "--centroid", "c.npz", "--target",
+                                                "FrozenLake-v1", "--seeds", "3"], 2,
+     "cannot be combined with --seeds"),
+]
+
+
+@pytest.mark.parametrize(("argv", "status", "needle"), [c[1:] for c in CLI_DEFECTS],
+                         ids=[c[0] for c in CLI_DEFECTS])
+def test_cli_defects_give_one_line(tmp_path, monkeypatch, capsys, argv, status, needle):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv(tmp_path)) == status
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    assert err.startswith("centroid-gym ") and ": error: " in err and needle in err
+    assert "Traceback" not in err and "\x1b[" not in err
+
+
+def test_memory_error_is_one_line_exit_1(tmp_path, monkeypatch, capsys):
+    import centroid_gym.centroids
+
+    cg.Demonstrations(states=[0], actions=[0], episode_starts=[0, 1], n_states=2, n_actions=2).save(
+        tmp_path / "d.npz"
+    )
+
+    def boom(*args, **kwargs):
+        raise MemoryError("Unable to allocate 7.28 TiB for an array")
+
+    monkeypatch.setattr(centroid_gym.centroids, "estimate_centroid", boom)
+    assert main(["estimate", str(tmp_path / "d.npz"), "--model", "opt", "--out", str(tmp_path / "c")]) == 1
+    assert capsys.readouterr().err == (
+        "centroid-gym estimate: error: out of memory: Unable to allocate 7.28 TiB for an array\n"
+    )
+
+
+def test_bench_quick_never_writes_the_full_results(tmp_path, monkeypatch):
+    import subprocess
+
+    from centroid_gym import cli
+
+    calls = []
+    monkeypatch.setattr(subprocess, "call", lambda cmd, env: calls.append((cmd, env)) or 0)
+    assert main(["bench", "transfer", "--quick", "--no-progress"]) == 0
+    cmd, env = calls[0]
+    results = cli._benchmarks_dir() / "results"
+    assert cmd[-2] == "--out" and cmd[-1] == str((results / "quick").resolve()) and "--quick" in cmd
+    assert env["TQDM_DISABLE"] == "1"  # the scripts' bars follow --no-progress
+    assert main(["bench", "transfer"]) == 0
+    assert calls[1][0][-1] == str(results.resolve()) and "--quick" not in calls[1][0]
+
+
+def test_bench_failure_and_missing_source_tree(tmp_path, monkeypatch, capsys):
+    import subprocess
+
+    from centroid_gym import cli
+
+    monkeypatch.setattr(subprocess, "call", lambda cmd, env: 3)
+    assert main(["bench", "speed", "--out", str(tmp_path)]) == 1
+    err = capsys.readouterr().err
+    assert err.endswith("error: speed.py failed with exit status 3 (its messages are above)\n")
+    # An installed package without the source tree says so in one line.
+    monkeypatch.setattr(cli, "__file__", str(tmp_path / "site-packages" / "centroid_gym" / "cli.py"))
+    monkeypatch.chdir(tmp_path)
+    assert main(["bench", "speed"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "source tree" in err and "clone the repository" in err

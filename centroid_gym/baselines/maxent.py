@@ -26,6 +26,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
 from centroid_gym._checks import check_int, check_positive, check_reward
+from centroid_gym._progress import progress_bar
 from centroid_gym.baselines._empirical import (
     check_cost_budget,
     check_demonstrations,
@@ -143,6 +144,7 @@ def maxent_irl(
     cost: Any = None,
     budget: float | None = None,
     init: Any = None,
+    progress: bool | None = None,
 ) -> MaxEntResult:
     """MaxEnt IRL by gradient ascent on the discounted log-likelihood.
 
@@ -162,6 +164,8 @@ def maxent_irl(
         target: the MDP ``M'`` to plan in; default ``source``.
         cost, budget: optional cost ``(S, A)`` and budget of ``target``.
         init: optional ``(S, A)`` initial reward (default zeros).
+        progress: a bar over the gradient steps (``None``: on a terminal only, off in
+            pipes and when ``CI`` is set).
 
     Returns:
         :class:`MaxEntResult`. A :class:`~centroid_gym.ConvergenceWarning` is raised
@@ -180,11 +184,13 @@ def maxent_irl(
     scale = lr / ((1.0 - source.gamma) * lam)
     solver = _SoftSolver(source, lam, tol=1e-10)
     steps = 0
-    for steps in range(1, n_iter + 1):  # noqa: B007  (steps is reported)
-        diff = d_E - solver.occupancy(solver.solve(r))
-        if np.abs(diff).sum() <= tol:
-            break
-        r += scale * np.where(source.terminal[:, None], 0.0, diff)  # no reward on terminals
+    with progress_bar(total=n_iter, desc="maxent_irl", progress=progress, unit="step") as bar:
+        for steps in range(1, n_iter + 1):  # noqa: B007  (steps is reported)
+            diff = d_E - solver.occupancy(solver.solve(r))
+            if np.abs(diff).sum() <= tol:
+                break
+            r += scale * np.where(source.terminal[:, None], 0.0, diff)  # no reward on terminals
+            bar.update(1)
     # The gap reported is that of the soft-optimal policy of the returned reward, from
     # soft value iteration (independent of the warm-started solver).
     _, Q = soft_value_iteration(source, r, temperature=lam)

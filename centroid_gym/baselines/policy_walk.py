@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from centroid_gym._checks import as_float_array, check_int, check_positive, check_rng
+from centroid_gym._progress import progress_bar
 from centroid_gym.baselines._empirical import (
     check_cost_budget,
     check_demonstrations,
@@ -240,6 +241,7 @@ def policy_walk(
     target: TabularMDP | None = None,
     cost: Any = None,
     budget: float | None = None,
+    progress: bool | None = None,
 ) -> PolicyWalkResult:
     """The posterior-mean reward of Bayesian IRL by PolicyWalk, and its plan on ``target``.
 
@@ -256,6 +258,8 @@ def policy_walk(
         temperature: ``beta > 0`` of the Boltzmann likelihood.
         target, cost, budget: the MDP to plan the mean reward in (default ``source``),
             and an optional cost constraint there.
+        progress: a bar over the chain's steps (``None``: on a terminal only, off in
+            pipes and when ``CI`` is set).
 
     Returns:
         :class:`PolicyWalkResult`.
@@ -292,8 +296,10 @@ def policy_walk(
     total = np.zeros(S * A)
     accepted = replans = recorded = 0
     chunk = 65536
+    bar = progress_bar(total=n_steps, desc="policy_walk", progress=progress, unit="step")
     for start in range(0, n_steps, chunk):
         m = min(chunk, n_steps - start)
+        bar.update(m)
         coord = rng.integers(0, S * A, size=m).tolist()
         up = (rng.random(m) < 0.5).tolist()
         log_u = np.log(rng.random(m)).tolist()
@@ -317,6 +323,7 @@ def policy_walk(
                 if recorded % every == 0:
                     stored[recorded // every] = x
                 recorded += 1
+    bar.close()
     mean = total / recorded
     ess = geyer_ess(stored)
     reward = mean.reshape(S, A)

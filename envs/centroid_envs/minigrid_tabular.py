@@ -46,7 +46,8 @@ class MiniGridTabular(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
 
     Observations are state indices (``Discrete(S)``); actions are MiniGrid's seven.
     The model (:meth:`tabular_model`) is built once, in the constructor, by setting the
-    simulator to each state and stepping each action (MiniGrid has no transition table).
+    simulator to each state and stepping each action (MiniGrid has no transition table),
+    with rendering off whatever the ``render_mode``.
 
     Args:
         env: a MiniGrid environment (``gym.make("MiniGrid-DistShift1-v0")``).
@@ -75,16 +76,22 @@ class MiniGridTabular(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
         if not isinstance(env.action_space, gym.spaces.Discrete):
             raise TypeError(f"env's action_space must be Discrete, got {env.action_space}")
         self._n_actions = int(env.action_space.n)
-        if self.layout_seed is None:
-            layouts = {self._layout_key(s) for s in (0, 1, 2)}
-            if len(layouts) > 1:
-                raise ValueError(
-                    f"env {self._name()} draws a different layout (walls, objects or start) on each "
-                    "reset; pass seed= to fix one layout"
-                )
-        self.env.reset(seed=self.layout_seed if self.layout_seed is not None else 0)
-        self._track_objects()
-        self._enumerate()
+        # No rendering while the model is built: a render_mode="human" env would draw (and
+        # wait for pygame's clock) at every reset and step of the enumeration.
+        render_mode, base.render_mode = base.render_mode, None
+        try:
+            if self.layout_seed is None:
+                layouts = {self._layout_key(s) for s in (0, 1, 2)}
+                if len(layouts) > 1:
+                    raise ValueError(
+                        f"env {self._name()} draws a different layout (walls, objects or start) on each "
+                        "reset; pass seed= to fix one layout"
+                    )
+            self.env.reset(seed=self.layout_seed if self.layout_seed is not None else 0)
+            self._track_objects()
+            self._enumerate()
+        finally:
+            base.render_mode = render_mode
         self.observation_space = gym.spaces.Discrete(len(self._states))
         self.action_space = env.action_space
 
