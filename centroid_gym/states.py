@@ -5,7 +5,9 @@ environment with a ``Discrete(n, start=k)`` observation space already observes o
 state ``obs - k``. Anything else (MiniGrid's dictionaries, images, coordinates) needs a
 ``state_fn(env, obs) -> int`` from the user. :func:`state_mapper` turns either into one
 checked function, shared by the recorder and the reward wrapper, so both index states
-the same way.
+the same way. The mappers are small classes, not closures, so the wrappers holding them
+pickle with plain :mod:`pickle` (a ``state_fn`` must then be picklable too: a
+module-level function is, a ``lambda`` is not).
 """
 
 from __future__ import annotations
