@@ -132,7 +132,9 @@ def _make(env_id: str, kwargs: dict[str, Any], minigrid: bool, layout_seed: int 
         raise CLIError(f"cannot make environment {env_id!r} with {kwargs}: {exc}") from None
     for w in caught:  # one line each (gymnasium's are coloured and two lines long)
         logger.warning("warning: %s", re.sub(r"\x1b\[[0-9;]*m", "", str(w.message)).strip())
-    is_minigrid = type(env.unwrapped).__module__.startswith("minigrid.")
+    from minigrid.minigrid_env import MiniGridEnv
+
+    is_minigrid = isinstance(env.unwrapped, MiniGridEnv)
     if not minigrid:
         if is_minigrid:
             raise CLIError(f"{env_id!r} is a MiniGrid environment: add --minigrid (and --layout-seed if "

@@ -232,7 +232,7 @@ def collect(
     n_episodes: int,
     horizon: int | None = None,
     seed: int = 0,
-    progress: bool = False,
+    progress: bool | None = None,
     state_fn: StateFn | None = None,
     n_states: int | None = None,
     deterministic: bool = True,
@@ -264,7 +264,8 @@ def collect(
         horizon: optional maximum number of steps per episode (the paper's ``H``):
             episodes still running after ``H`` steps are truncated.
         seed: the seed of the whole collection.
-        progress: show a tqdm progress bar over episodes.
+        progress: a progress bar over episodes (``None``: on a terminal only, off in
+            pipes and when ``CI`` is set).
         state_fn, n_states: for non-``Discrete`` observation spaces (see
             :class:`ExpertRecorder`).
         deterministic: for Stable-Baselines3 models, take the most likely action.
@@ -315,7 +316,10 @@ def collect(
 
     from tqdm.auto import tqdm
 
-    for episode in tqdm(range(n_episodes), disable=not progress, desc="collect", unit="episode"):
+    from centroid_gym._progress import show_progress
+
+    shown = show_progress(progress)
+    for episode in tqdm(range(n_episodes), disable=not shown, desc="collect", unit="episode"):
         obs, _ = recorder.reset(seed=seed if episode == 0 else None)
         t = 0
         while True:
