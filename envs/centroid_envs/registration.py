@@ -1,5 +1,11 @@
 """The registered environments of the suite (namespace ``centroid_gym/``) and their
-natural source/target pairs."""
+natural source/target pairs.
+
+The ids are registered when ``centroid_envs`` is imported, and ``import centroid_gym``
+imports it, so either import makes ``gym.make("centroid_gym/GridWorld-v0")`` work.
+Without any import, Gymnasium's ``module:Id`` form imports the package first:
+``gym.make("centroid_envs:centroid_gym/GridWorld-v0")`` (the command line accepts it too).
+"""
 
 from __future__ import annotations
 
