@@ -195,9 +195,13 @@ def _expert(spec: str, model: Any, temperature: float) -> np.ndarray:
             f"got {spec!r} (no such file)"
         )
     try:
-        return np.load(spec, allow_pickle=False)
+        policy = np.load(spec, allow_pickle=False)
     except (ValueError, OSError) as exc:
         raise CLIError(f"--policy file {spec!r} is not a .npy array: {exc}") from None
+    if not isinstance(policy, np.ndarray):  # an .npz archive (a dataset or a centroid file)
+        policy.close()
+        raise CLIError(f"--policy file {spec!r} is an .npz archive, not a .npy array of shape ({S}, {A})")
+    return policy
 
 
 def _collect(args: argparse.Namespace) -> int:

@@ -180,6 +180,8 @@ CLI_DEFECTS = [
                                                 str(t / "d.npz")], 2, "pass --layout-seed N"),
     ("layout seed without MiniGrid", lambda t: ["collect", "FrozenLake-v1", "--layout-seed", "1", "--out",
                                                 str(t / "d.npz")], 2, "--layout-seed"),
+    ("an archive given as a policy", lambda t: ["collect", "FrozenLake-v1", "--policy", _absurd_dataset(t),
+                                                "--out", str(t / "d.npz")], 2, "is an .npz archive"),
     ("a dataset given as a centroid", lambda t: ["transfer", "--centroid", _absurd_dataset(t), "--target",
                                                  "FrozenLake-v1"], 2, "is not a centroid file"),
     ("--demos without --model", lambda t: ["transfer", "--demos", "d.npz", "--target", "FrozenLake-v1"], 2,
