@@ -34,8 +34,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from centroid_gym import _progress
 from centroid_gym._checks import check_int, check_positive, describe
-from centroid_gym._progress import progress_bar, show_progress
 from centroid_gym.planning import greedy_policy
 from centroid_gym.states import StateFn, state_mapper
 
@@ -153,7 +153,7 @@ class QLearning:
         n_episodes = 0
         obs, _ = env.reset(seed=seed)
         s = to_state(obs)
-        bar = progress_bar(total=total_steps, desc="q-learning", progress=progress, unit="step")
+        bar = _progress.progress_bar(total=total_steps, desc="q-learning", progress=progress, unit="step")
         for step in range(total_steps):
             if step % block == 0:
                 bar.update(min(block, total_steps - step))
@@ -286,7 +286,8 @@ def train_sb3(
     verbose = check_int(verbose, name="verbose", minimum=0)
     if torch_threads is not None:
         torch_threads = check_int(torch_threads, name="torch_threads", minimum=1)
-    learn_kwargs: dict[str, Any] = {"callback": callback, "progress_bar": show_progress(progress_bar)}
+    shown = _progress.show_progress(progress_bar)
+    learn_kwargs: dict[str, Any] = {"callback": callback, "progress_bar": shown}
     if log_interval is not None:
         learn_kwargs["log_interval"] = check_int(log_interval, name="log_interval", minimum=1)
     if tb_log_name is not None:
