@@ -47,6 +47,8 @@ MAX_HEADER_BYTES = 16 * 2**20
 DEFAULT_MAX_BYTES = 8 * 2**30
 #: The bytes a ``.npy`` version 1.0 header may take beyond its array data.
 _NPY_HEADER_MAX = 10 + 2**16
+#: Members are read in chunks of this many bytes (bounds the loader's transient memory).
+_READ_CHUNK = 2**24
 
 
 class DatasetError(ValueError):
@@ -81,7 +83,8 @@ def _zip_info(name: str, method: int, level: int | None) -> zipfile.ZipInfo:
     # A fixed timestamp and mode, so the same object always gives the same bytes.
     info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
     info.compress_type = method
-    info._compresslevel = level  # type: ignore[attr-defined]  # honoured by ZipFile.open/writestr
+    # The per-member level: ``_compresslevel`` up to Python 3.12, ``compress_level`` after.
+    setattr(info, "compress_level" if hasattr(info, "compress_level") else "_compresslevel", level)
     info.external_attr = 0o644 << 16
     return info
 
@@ -154,19 +157,29 @@ class ArchiveReader:
         self.path = os.fspath(path)
         self.max_bytes = None if max_bytes is None else int(max_bytes)
         self._budget: float = math.inf if max_bytes is None else int(max_bytes)
+        # Opened without blocking (a FIFO would wait for a writer) and checked on the
+        # descriptor itself, so the file cannot be swapped between the check and the read.
         try:
-            mode = os.stat(self.path).st_mode
+            fd = os.open(self.path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
         except FileNotFoundError:
             noun = what.split(" ", 1)[-1]  # "a demonstrations file" -> "demonstrations file"
             raise FileNotFoundError(f"no {noun} at {self.path!r}") from None
         except OSError as exc:
             raise DatasetError(f"{self.path!r} cannot be read: {exc}") from exc
-        if not stat.S_ISREG(mode):
-            # A folder, a FIFO or a device (``/dev/zero``) would block or never end.
-            raise DatasetError(f"{self.path!r} is not {what}: it is not a regular file")
         try:
-            self._zf = zipfile.ZipFile(self.path, "r")
+            mode = os.fstat(fd).st_mode
+            if not stat.S_ISREG(mode):
+                # A folder, a FIFO or a device (``/dev/zero``) would fail, block or never end.
+                raise DatasetError(f"{self.path!r} is not {what}: it is not a regular file")
+            os.set_blocking(fd, True)
+            self._fh = os.fdopen(fd, "rb")
+        except BaseException:
+            os.close(fd)
+            raise
+        try:
+            self._zf = zipfile.ZipFile(self._fh, "r")
         except Exception as exc:  # zipfile raises many kinds (BadZipFile, OSError, ...)
+            self._fh.close()
             raise DatasetError(
                 f"{self.path!r} is not {what} (not a readable zip archive, perhaps truncated or of "
                 f"another format): {type(exc).__name__}: {exc}"
@@ -196,7 +209,7 @@ class ArchiveReader:
                     f"{self.header.get('members')!r}"
                 )
         except BaseException:
-            self._zf.close()
+            self.close()
             raise
 
     def _read_header(self, format_name: str, schema_version: int, what: str) -> dict[str, Any]:
@@ -210,7 +223,8 @@ class ArchiveReader:
             )
         try:
             with self._zf.open(info) as fh:
-                raw = fh.read(MAX_HEADER_BYTES + 1)
+                # No more than declared: zipfile inflates up to the size asked for.
+                raw = fh.read(info.file_size)
             header = json.loads(raw.decode("utf-8"))
         except (UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise DatasetError(f"{self.path!r}: header.json is not valid JSON: {exc}") from exc
@@ -255,20 +269,29 @@ class ArchiveReader:
     def read_array(self, name: str, shape: tuple[int, ...], *, kind: str) -> np.ndarray:
         """Member ``name.npy``: an array of exactly ``shape`` whose dtype is of ``kind``
         (``"u"``: little-endian unsigned integers, returned as int64; ``"f"``: float64).
+        The array is new, C-ordered and writable.
 
-        The member's declared size is checked against ``shape`` and the remaining
-        ``max_bytes`` before any data is read.
+        The member's declared size is checked against ``shape``, and the array's size in
+        memory (8 bytes an entry) against the remaining ``max_bytes``, before any data is
+        read; the data is then read in chunks straight into the array.
         """
+        if kind not in ("u", "f"):
+            raise ValueError(f"kind must be 'u' or 'f', got {kind!r}")
         member = f"{name}.npy"
         info = self._infos.get(member)
         if info is None:
             raise DatasetError(f"{self.path!r}: member {member} is missing")
-        count = int(np.prod(shape, dtype=np.int64)) if shape else 1
+        count = math.prod(shape)  # Python integers: a forged header cannot overflow it
         widest = 8 * count  # no accepted dtype is wider than 8 bytes
         if info.file_size > widest + _NPY_HEADER_MAX:
             raise DatasetError(
                 f"{self.path!r}: member {member} declares {info.file_size} bytes, more than an array of "
                 f"shape {shape} can take"
+            )
+        if widest > self._budget:
+            raise DatasetError(
+                f"{self.path!r}: its arrays need more than max_bytes={self.max_bytes} bytes in memory; "
+                "pass a larger max_bytes (or None) to read it"
             )
         try:
             with self._zf.open(info) as fh:
@@ -278,27 +301,30 @@ class ArchiveReader:
                         f"{self.path!r}: member {member} has npy version {(major, minor)}, expected (1, 0)"
                     )
                 got_shape, fortran, dtype = np.lib.format.read_array_header_1_0(fh)
-                ok = {"u": dtype.kind == "u" and dtype.byteorder in "<|=", "f": dtype == np.dtype("<f8")}
-                if kind not in ok:
-                    raise ValueError(f"kind must be 'u' or 'f', got {kind!r}")
-                if not ok[kind] or dtype.hasobject or fortran or tuple(got_shape) != tuple(shape):
+                if kind == "u":
+                    ok = dtype.kind == "u" and dtype.byteorder in "<|="
+                else:
+                    ok = dtype == np.dtype("<f8")
+                if not ok or dtype.hasobject or fortran or tuple(got_shape) != tuple(shape):
                     what = "an unsigned integer" if kind == "u" else "a float64"
                     raise DatasetError(
                         f"{self.path!r}: member {member} must be {what} array of shape {tuple(shape)} "
                         f"(length {count}), got dtype {dtype} and shape {got_shape}"
                     )
-                nbytes = count * dtype.itemsize
-                if nbytes > self._budget:
-                    raise DatasetError(
-                        f"{self.path!r}: its arrays need more than max_bytes={self.max_bytes} bytes; pass a "
-                        "larger max_bytes to read it"
-                    )
-                self._budget -= nbytes
-                data = fh.read(nbytes)
-                if len(data) != nbytes:
-                    raise DatasetError(
-                        f"{self.path!r}: member {member} is truncated ({len(data)} of {nbytes} bytes)"
-                    )
+                self._budget -= widest
+                # uint64 is read straight into int64 (the same bytes): values >= 2^63 turn
+                # negative and fail the callers' range checks.
+                out = np.empty(shape, dtype="<i8" if dtype == np.dtype("<u8") else dtype)
+                view = memoryview(out).cast("B")
+                nbytes, pos = view.nbytes, 0
+                while pos < nbytes:
+                    chunk = fh.read(min(_READ_CHUNK, nbytes - pos))
+                    if not chunk:
+                        raise DatasetError(
+                            f"{self.path!r}: member {member} is truncated ({pos} of {nbytes} bytes)"
+                        )
+                    view[pos : pos + len(chunk)] = chunk
+                    pos += len(chunk)
                 if fh.read(1):  # also completes the checksum test of the member
                     raise DatasetError(f"{self.path!r}: member {member} has bytes after its array")
         except DatasetError:
@@ -307,18 +333,12 @@ class ArchiveReader:
             raise  # out of memory is the machine's limit, not a corrupted file
         except Exception as exc:  # a bad CRC, a broken deflate stream, a bad npy header, ...
             raise DatasetError(f"{self.path!r} is corrupted: {type(exc).__name__}: {exc}") from exc
-        arr = np.frombuffer(data, dtype=dtype).reshape(shape)
-        if kind == "f":
-            return arr.copy()
-        if dtype == np.dtype("<u8"):
-            # Reinterpreted without a copy: values >= 2^63 turn negative and fail the
-            # range checks. Narrower indices are widened.
-            return arr.view("<i8")
-        return arr.astype(np.int64)
+        return out if out.dtype.itemsize == 8 else out.astype(np.int64)
 
     def close(self) -> None:
         """Close the file."""
         self._zf.close()
+        self._fh.close()
 
     def __enter__(self) -> ArchiveReader:
         return self

@@ -389,7 +389,8 @@ class Demonstrations:
         Args:
             path: the file.
             max_bytes: the most bytes the file's arrays may take in memory once read
-                (8 GiB by default, about 10^9 transitions), and the most that its
+                (8 bytes an entry, as int64: 8 GiB by default, about
+                5*10^8 transitions), and the most that its
                 ``(n_states, n_actions)`` count table may take (8 bytes an entry); a file
                 that declares more is refused before anything is allocated. Raise it
                 for bigger datasets; ``None`` removes the limit.
@@ -640,6 +641,8 @@ def _read(archive: ArchiveReader) -> Demonstrations:
         if fields["terminated"].size and fields["terminated"].max() > 1:
             raise DatasetError(f"{path!r}: member terminated.npy must hold 0 or 1 only")
         fields["terminated"] = fields["terminated"].astype(bool)
+    for arr in fields.values():
+        arr.setflags(write=False)  # fresh arrays of the loader's own: Demonstrations need not copy them
     try:
         return Demonstrations(
             n_states=n_states,
