@@ -55,6 +55,10 @@ import scipy.sparse as sp
 
 from centroid_gym._checks import (
     PROB_ATOL,
+    as_bool_array,
+    as_count_array,
+    as_float_array,
+    check_bool,
     check_choice,
     check_int,
     check_policy,
@@ -125,30 +129,27 @@ class Centroid:
     """The number of trajectories counted (0 for an exact centroid)."""
 
     def __post_init__(self) -> None:
-        reward = np.array(self.reward, dtype=np.float64)
+        reward = np.array(as_float_array(self.reward, name="reward"), dtype=np.float64)  # our own copy
         if reward.ndim != 2:
             raise ValueError(f"reward must have shape (S, A), got {describe(reward)}")
         S, A = reward.shape
-        if not np.all(np.isfinite(reward)):
-            raise ValueError("reward must be finite everywhere")
         model = check_choice(self.model, MODELS, name="model")
-        sup = np.array(self.support, dtype=bool)
-        policy = np.array(self.policy, dtype=np.float64)
-        counts = np.array(self.counts, dtype=np.int64)
-        for name, arr, shape in (
-            ("support", sup, (S,)),
-            ("policy", policy, (S, A)),
-            ("counts", counts, (S, A)),
-        ):
-            if arr.shape != shape:
-                raise ValueError(f"{name} must have shape {shape} to match reward, got shape {arr.shape}")
+        sup = as_bool_array(self.support, name="support", shape=(S,)).copy()
+        policy = as_float_array(self.policy, name="policy", shape=(S, A)).copy()
+        if policy.size and (policy.min() < 0 or policy.max() > 1):
+            bad = np.argwhere((policy < 0) | (policy > 1))[0]
+            raise ValueError(
+                f"policy must hold probabilities in [0, 1], got {policy[tuple(bad)]} at (s, a) = "
+                f"({bad[0]}, {bad[1]})"
+            )
+        counts = as_count_array(self.counts, name="counts", shape=(S, A))
         for name, arr in (("reward", reward), ("support", sup), ("policy", policy), ("counts", counts)):
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
         object.__setattr__(self, "model", model)
         object.__setattr__(self, "pi_min", _check_pi_min(self.pi_min))
-        object.__setattr__(self, "first_visit", bool(self.first_visit))
-        object.__setattr__(self, "exact", bool(self.exact))
+        object.__setattr__(self, "first_visit", check_bool(self.first_visit, name="first_visit"))
+        object.__setattr__(self, "exact", check_bool(self.exact, name="exact"))
         object.__setattr__(self, "n_episodes", check_int(self.n_episodes, name="n_episodes", minimum=0))
 
     @property

@@ -62,8 +62,18 @@ def _as_index_array(x: Any, *, name: str) -> np.ndarray:
     return arr
 
 
-def _check_json(value: Any, path: str) -> None:
-    """Refuse anything whose JSON round trip would not give back an equal value."""
+#: The deepest nesting of lists and dicts that metadata may have (a cycle has no end).
+MAX_METADATA_DEPTH = 64
+
+
+def _check_json(value: Any, path: str, depth: int = 0) -> None:
+    """Refuse anything whose JSON round trip would not give back an equal value, and
+    nesting deeper than :data:`MAX_METADATA_DEPTH` (or a cycle)."""
+    if depth > MAX_METADATA_DEPTH:
+        raise ValueError(
+            f"metadata must nest at most {MAX_METADATA_DEPTH} lists or dicts deep (or it contains "
+            f"itself): {path[:80]}... goes deeper"
+        )
     if value is None or isinstance(value, bool | str | np.bool_):
         return
     if isinstance(value, int | np.integer):
@@ -74,13 +84,13 @@ def _check_json(value: Any, path: str) -> None:
         return
     if isinstance(value, list):
         for i, item in enumerate(value):
-            _check_json(item, f"{path}[{i}]")
+            _check_json(item, f"{path}[{i}]", depth + 1)
         return
     if isinstance(value, dict):
         for key, item in value.items():
             if not isinstance(key, str):
                 raise TypeError(f"metadata must be JSON: {path} has the non-string key {key!r}")
-            _check_json(item, f"{path}[{key!r}]")
+            _check_json(item, f"{path}[{key!r}]", depth + 1)
         return
     raise TypeError(
         f"metadata must be JSON (dict, list, str, int, float, bool, None, or numpy scalars): {path} is "

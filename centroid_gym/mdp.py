@@ -20,7 +20,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
-from centroid_gym._checks import PROB_ATOL, as_float_array, check_gamma, describe
+from centroid_gym._checks import PROB_ATOL, as_float_array, check_gamma, check_real, describe
 
 __all__ = ["TabularMDP", "TabularModel", "check_mdp"]
 
@@ -239,6 +239,7 @@ class TabularModel(NamedTuple):
 
 # -- helpers -----------------------------------------------------------------------------
 def _check_transitions(transitions: Any) -> tuple[np.ndarray | sp.csr_array, int, int]:
+    check_real(transitions, name="transitions")
     if sp.issparse(transitions):
         if transitions.ndim != 2:
             raise ValueError(f"sparse transitions must be 2-D (S*A, S), got {describe(transitions)}")

@@ -9,13 +9,14 @@ rewards and costs on terminal states count as zero (the termination convention o
 
 from __future__ import annotations
 
+import math
 import warnings
 from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
-from centroid_gym._checks import check_int, check_policy, check_positive, check_reward
+from centroid_gym._checks import check_int, check_policy, check_positive, check_real, check_reward
 from centroid_gym.lp import constrained_plan
 from centroid_gym.mdp import TabularMDP, check_mdp, reachable
 
@@ -48,6 +49,31 @@ def _effective_reward(mdp: TabularMDP, reward: Any, name: str = "reward") -> np.
     return r
 
 
+_LOG10_FLOAT_MAX = math.log10(np.finfo(np.float64).max)
+
+
+def _check_scale(r: np.ndarray, gamma: float, what: str) -> None:
+    """Refuse rewards whose values (up to ``max|r| / (1 - gamma)``), or the error bounds
+    computed from them (a factor ``2 / (1 - gamma)`` more), would overflow float64."""
+    big = float(np.abs(r).max()) if r.size else 0.0
+    if big == 0.0:
+        return
+    # In logarithms: the bounds themselves would overflow.
+    log_values = math.log10(big) - math.log10(1.0 - gamma)
+    if log_values - math.log10(1.0 - gamma) + math.log10(4.0) >= _LOG10_FLOAT_MAX:
+        raise ValueError(
+            f"{what}: reward entries up to {big:.3g} at gamma={gamma:g} give values up to about "
+            f"1e{log_values:.0f}, beyond what float64 computes safely; rescale the reward (a positive "
+            "factor changes no optimal policy)"
+        )
+
+
+def _check_finite_result(x: np.ndarray, what: str) -> np.ndarray:
+    if not np.all(np.isfinite(x)):
+        raise FloatingPointError(f"{what} produced non-finite values (overflow); rescale the inputs")
+    return x
+
+
 def _row_max(Q: np.ndarray) -> np.ndarray:
     """``Q.max(axis=1)`` for ``Q: (S, A)``, one column at a time: numpy's reduction over a
     short contiguous last axis is about five times slower than ``A`` strided maxima."""
@@ -78,6 +104,7 @@ def _iterate(
     sup-norm (an order of magnitude fewer sweeps on random MDPs). Otherwise the plain
     contraction bound ``|V* - T V| <= k max|diff|`` decides.
     """
+    _check_scale(r, mdp.gamma, what)
     V = np.zeros(mdp.n_states)
     gamma = mdp.gamma
     k = gamma / (1.0 - gamma)
@@ -104,7 +131,9 @@ def _iterate(
             ConvergenceWarning,
             stacklevel=3,
         )
-    return V, r + gamma * mdp.expected_next(V)
+    Q = r + gamma * mdp.expected_next(V)
+    _check_finite_result(Q, what)  # a huge temperature can overflow the soft maximum
+    return V, Q
 
 
 def value_iteration(
@@ -184,6 +213,7 @@ def greedy_policy(Q: Any, *, atol: float = 1e-9) -> np.ndarray:
     Returns:
         One-hot ``(S, A)`` policy.
     """
+    check_real(Q, name="Q")
     Q = np.asarray(Q, dtype=np.float64)
     if Q.ndim != 2 or Q.shape[1] < 1:
         raise ValueError(f"Q must have shape (S, A), got shape {Q.shape}")
@@ -209,12 +239,14 @@ def boltzmann_policy(Q: Any, *, temperature: float) -> np.ndarray:
     Returns:
         ``(S, A)`` policy.
     """
+    check_real(Q, name="Q")
     Q = np.asarray(Q, dtype=np.float64)
     if Q.ndim != 2:
         raise ValueError(f"Q must have shape (S, A), got shape {Q.shape}")
-    if np.isnan(Q).any():
-        s, a = np.argwhere(np.isnan(Q))[0]
-        raise ValueError(f"Q must not hold NaN, got NaN at (s, a) = ({s}, {a})")
+    if not np.isfinite(Q).all():
+        # exp(inf - inf) is NaN: an infinite Q has no Boltzmann policy.
+        s, a = np.argwhere(~np.isfinite(Q))[0]
+        raise ValueError(f"Q must be finite, got {Q[s, a]} at (s, a) = ({s}, {a})")
     beta = check_positive(temperature, name="temperature")
     z = np.exp((Q - Q.max(axis=1, keepdims=True)) / beta)
     return z / z.sum(axis=1, keepdims=True)
@@ -250,9 +282,10 @@ def _solve(
     iteration contracts in l1, so the l1 change decides).
     """
     S, gamma = mdp.n_states, mdp.gamma
+    _check_scale(rhs, gamma, "policy_evaluation")
     if S <= DIRECT_SOLVE_MAX_STATES:
         dense = M.toarray() if sp.issparse(M) else M
-        return np.linalg.solve(np.eye(S) - gamma * dense, rhs)
+        return _check_finite_result(np.linalg.solve(np.eye(S) - gamma * dense, rhs), "the linear solve")
     k = gamma / (1.0 - gamma)
     x = rhs.copy()
     for _ in range(max_iter):
@@ -286,6 +319,8 @@ def policy_evaluation(
     check_mdp(mdp)
     pi = check_policy(policy, mdp.n_states, mdp.n_actions)
     r = _effective_reward(mdp, reward)
+    tol = check_positive(tol, name="tol")
+    max_iter = check_int(max_iter, name="max_iter", minimum=1)
     r_pi = (pi * r).sum(axis=1)
     return _solve(mdp, policy_transitions(mdp, pi), r_pi, tol, max_iter)
 
@@ -301,6 +336,8 @@ def occupancy(mdp: TabularMDP, policy: Any, *, tol: float = 1e-12, max_iter: int
     """
     check_mdp(mdp)
     pi = check_policy(policy, mdp.n_states, mdp.n_actions)
+    tol = check_positive(tol, name="tol")
+    max_iter = check_int(max_iter, name="max_iter", minimum=1)
     if mdp.terminal.any():
         pi = np.where(mdp.terminal[:, None], 1.0 / mdp.n_actions, pi)
     M = policy_transitions(mdp, pi).T

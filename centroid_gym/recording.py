@@ -25,7 +25,7 @@ from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
 from centroid_gym._archive import library_version
-from centroid_gym._checks import check_int, check_policy, describe
+from centroid_gym._checks import check_action, check_int, check_policy, describe
 from centroid_gym.agents import sb3_policy_table
 from centroid_gym.data import Demonstrations, _check_json
 from centroid_gym.mdp import TabularMDP, check_mdp
@@ -94,35 +94,44 @@ class ExpertRecorder(gym.Wrapper, gym.utils.RecordConstructorArgs):
         """Step the environment and record ``(state, action)``.
 
         Raises:
+            TypeError: if ``action`` is not an integer (floats and booleans included).
             ValueError: if ``action`` is not an action of the ``Discrete`` action space.
             gymnasium.error.ResetNeeded: if no episode is running.
+            The mapper's error: if the environment returns an observation that is not a
+                state. That step is not recorded; the running episode ends before it (as
+                truncated), so the recording is exactly what it was, and the next step
+                needs a ``reset``.
         """
         state = self._current
         if state is None:
             raise ResetNeeded("ExpertRecorder: call reset() before step() (no episode is running)")
-        try:
-            a = operator.index(action) - self._action_start
-        except TypeError:
-            msg = f"action must be an integer of the Discrete action space, got {describe(action)}"
-            raise TypeError(msg) from None
+        a = check_action(action) - self._action_start  # floats and booleans refused
         if not 0 <= a < self._n_actions:
             raise ValueError(
                 f"action must be in the Discrete action space [{self._action_start}, "
                 f"{self._action_start + self._n_actions}), got {action!r}"
             )
         out = self.env.step(action)
+        try:
+            if self._obs_start is None:
+                nxt = self._to_state(out[0])
+            else:
+                # The Discrete case inlined: this runs at every step of every recording.
+                try:
+                    nxt = operator.index(out[0]) - self._obs_start
+                except TypeError:
+                    nxt = -1
+                if not 0 <= nxt < self._n_states:
+                    nxt = self._to_state(out[0])  # raises the mapper's error
+        except BaseException:
+            # The step is not recorded, and the episode ends where the data is still true:
+            # the recording is exactly what it was before this step (its running episode
+            # truncated at its last known state); the next step needs a reset.
+            self._end_episode(state, terminated=False)
+            self._current = None
+            raise
         # One list of codes s * A + a: a single append per step.
         self._append(state * self._n_actions + a)
-        if self._obs_start is None:
-            nxt = self._to_state(out[0])
-        else:
-            # The Discrete case inlined: this runs at every step of every recording.
-            try:
-                nxt = operator.index(out[0]) - self._obs_start
-            except TypeError:
-                nxt = -1
-            if not 0 <= nxt < self._n_states:
-                nxt = self._to_state(out[0])  # raises the mapper's error
         if out[2] or out[3]:
             self._end_episode(nxt, terminated=bool(out[2]))
             self._current = None
@@ -424,8 +433,9 @@ def sample_demonstrations(
     before = np.concatenate(([0.0], cum_p))[indptr]  # (S*A + 1,): running sum before each row
     terminal = mdp.terminal
 
-    states = np.zeros((n, H), dtype=np.int64)
-    actions = np.zeros((n, H), dtype=np.int64)
+    # One chunk per step of the episodes still running: memory follows the transitions
+    # produced, not n * H (a thousand one-step episodes with H = 10^6 are 1000 entries).
+    chunks: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
     lengths = np.zeros(n, dtype=np.int64)
     s = rng.choice(S, size=n, p=mdp.initial)
     running = np.flatnonzero(~terminal[s])  # episodes still going, in order
@@ -435,7 +445,7 @@ def sample_demonstrations(
         here = s[running]
         u = rng.random(running.size)
         a = (cum_pi[here] <= u[:, None]).sum(axis=1)
-        states[running, t], actions[running, t] = here, a
+        chunks.append((running, here, a))
         lengths[running] = t + 1
         row = here * A + a
         lo, hi = before[row], before[row + 1]
@@ -444,11 +454,15 @@ def sample_demonstrations(
         s[running] = nxt
         running = running[~terminal[nxt]]
 
-    kept = np.arange(H)[None, :] < lengths[:, None]  # row-major: episode by episode
+    starts = np.concatenate(([0], np.cumsum(lengths)))
+    states = np.empty(int(starts[-1]), dtype=np.int64)
+    actions = np.empty(int(starts[-1]), dtype=np.int64)
+    for t, (episodes, here, a) in enumerate(chunks):  # episode by episode, step t of each
+        states[starts[episodes] + t], actions[starts[episodes] + t] = here, a
     return Demonstrations(
-        states=states[kept],
-        actions=actions[kept],
-        episode_starts=np.concatenate(([0], np.cumsum(lengths))),
+        states=states,
+        actions=actions,
+        episode_starts=starts,
         n_states=S,
         n_actions=A,
         metadata={

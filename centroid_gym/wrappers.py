@@ -130,7 +130,10 @@ class CentroidReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
 
 def _index(x: Any, name: str) -> int:
-    """``x`` as an int, refusing floats and other non-integers (``int(1.7)`` would be 1)."""
+    """``x`` as an int, refusing floats, booleans and other non-integers (``int(1.7)``
+    would be 1, ``True`` action 1)."""
+    if isinstance(x, bool):
+        raise TypeError(f"{name} must be an integer of the Discrete space, got {describe(x)}")
     try:
         return operator.index(x)
     except TypeError:

@@ -187,7 +187,7 @@ CASES: list[tuple[str, Callable[[Path], object], type[BaseException], str]] = [
         "boltzmann of a Q with NaN (would return NaN)",
         lambda t: cg.boltzmann_policy(np.array([[1.0, np.nan]]), temperature=1.0),
         ValueError,
-        "Q must not hold NaN, got NaN at (s, a) = (0, 1)",
+        "Q must be finite, got nan at (s, a) = (0, 1)",
     ),
     (
         "policy rows not summing to 1",

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from centroid_gym import TabularMDP, TabularModel
-from centroid_gym._checks import describe
+from centroid_gym._checks import check_real, describe
 
 
 def check_slip(slip: Any, *, name: str = "slip") -> float:
@@ -29,6 +29,7 @@ def check_distribution(dist: Any, n_states: int, *, name: str) -> np.ndarray:
         out = np.zeros(n_states)
         out[int(dist)] = 1.0
         return out
+    check_real(dist, name=name)
     try:
         arr = np.asarray(dist, dtype=np.float64)
     except (TypeError, ValueError) as exc:

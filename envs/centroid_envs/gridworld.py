@@ -11,7 +11,7 @@ import scipy.sparse as sp
 
 from centroid_envs._common import check_distribution, check_slip
 from centroid_gym import TabularMDP, TabularModel
-from centroid_gym._checks import check_int, describe
+from centroid_gym._checks import check_int, check_real, describe
 
 __all__ = ["ACTION_NAMES", "GridWorldEnv"]
 
@@ -155,6 +155,7 @@ class GridWorldEnv(gym.Env):
                 f"reward must be (row, col) cells of shape (k, 2) or an (S, A) = ({S}, {A}) array, "
                 f"got {describe(arr)}"
             )
+        check_real(arr, name="reward")
         out = np.asarray(arr, dtype=np.float64)
         if not np.all(np.isfinite(out)):
             raise ValueError("reward must be finite, got a NaN or infinite entry")

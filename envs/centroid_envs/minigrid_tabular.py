@@ -205,6 +205,11 @@ class MiniGridTabular(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstruct
             if s not in index:
                 index[s] = len(order)
                 order.append(s)
+        if len(order) > self.max_states:  # the limit holds for every layout, objects or none
+            raise ValueError(
+                f"env {self._name()} has at least {len(order)} states, more than "
+                f"max_states={self.max_states}; raise max_states or use a smaller layout"
+            )
         n_actions = self._n_actions
         edges: list[tuple[int, int, int, float, bool]] = []
         terminal: set[int] = set()

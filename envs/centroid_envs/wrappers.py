@@ -16,7 +16,7 @@ import scipy.sparse as sp
 
 from centroid_envs._common import check_distribution, check_slip, find_model, find_state_setter
 from centroid_gym import TabularMDP, TabularModel
-from centroid_gym._checks import as_float_array, describe
+from centroid_gym._checks import as_float_array, check_action, describe
 
 __all__ = ["CostConstraint", "DynamicsShift"]
 
@@ -154,7 +154,7 @@ class DynamicsShift(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructor
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         """Run the permuted action, or with probability ``slip`` a uniform one."""
-        a = int(action)
+        a = check_action(action)  # int(1.7) would run action 1
         if not 0 <= a < self.action_permutation.size:
             raise ValueError(f"action must be in [0, {self.action_permutation.size}), got {action!r}")
         run = int(self.action_permutation[a])
@@ -237,7 +237,7 @@ class CostConstraint(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructo
         """Step below; ``info["cost"] = cost[s, action]`` for the state ``s`` acted in."""
         if self._state is None:
             raise gym.error.ResetNeeded("call reset() before step()")
-        a = int(action)
+        a = check_action(action)  # int(2.9) would charge action 2
         if not 0 <= a < self._cost.shape[1]:
             raise ValueError(f"action must be in [0, {self._cost.shape[1]}), got {action!r}")
         c = self._cost_list[self._state][a]
