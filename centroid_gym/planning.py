@@ -52,17 +52,19 @@ def _effective_reward(mdp: TabularMDP, reward: Any, name: str = "reward") -> np.
 _LOG10_FLOAT_MAX = math.log10(np.finfo(np.float64).max)
 
 
-def _check_scale(r: np.ndarray, gamma: float, what: str) -> None:
-    """Refuse rewards whose values (up to ``max|r| / (1 - gamma)``), or the error bounds
+def _check_scale(r: np.ndarray, gamma: float, what: str, *, bonus: float = 0.0) -> None:
+    """Refuse rewards whose values (up to ``(max|r| + bonus) / (1 - gamma)``, ``bonus``
+    the soft maximum's entropy term ``temperature * log A``), or the error bounds
     computed from them (a factor ``2 / (1 - gamma)`` more), would overflow float64."""
-    big = float(np.abs(r).max()) if r.size else 0.0
+    big = (float(np.abs(r).max()) if r.size else 0.0) + bonus  # inf when the sum overflows
     if big == 0.0:
         return
     # In logarithms: the bounds themselves would overflow.
     log_values = math.log10(big) - math.log10(1.0 - gamma)
     if log_values - math.log10(1.0 - gamma) + math.log10(4.0) >= _LOG10_FLOAT_MAX:
+        term = "reward entries (and temperature * log A)" if bonus else "reward entries"
         raise ValueError(
-            f"{what}: reward entries up to {big:.3g} at gamma={gamma:g} give values up to about "
+            f"{what}: {term} up to {big:.3g} at gamma={gamma:g} give values up to about "
             f"1e{log_values:.0f}, beyond what float64 computes safely; rescale the reward (a positive "
             "factor changes no optimal policy)"
         )
@@ -92,6 +94,7 @@ def _iterate(
     what: str,
     *,
     shift_invariant: bool = True,
+    bonus: float = 0.0,
 ):
     """Run ``V <- backup(r + gamma P V)`` until ``V`` is within ``tol * max(1, max|V|)``
     of the fixed point ``V*``, in sup-norm.
@@ -104,7 +107,7 @@ def _iterate(
     sup-norm (an order of magnitude fewer sweeps on random MDPs). Otherwise the plain
     contraction bound ``|V* - T V| <= k max|diff|`` decides.
     """
-    _check_scale(r, mdp.gamma, what)
+    _check_scale(r, mdp.gamma, what, bonus=bonus)
     V = np.zeros(mdp.n_states)
     gamma = mdp.gamma
     k = gamma / (1.0 - gamma)
@@ -114,6 +117,8 @@ def _iterate(
         diff = V_new - V
         V = V_new
         lo, hi = float(diff.min()), float(diff.max())
+        if not math.isfinite(hi - lo):  # overflow (a huge temperature): stop now, not at max_iter
+            _check_finite_result(V, what)
         scale = tol * max(1.0, float(np.abs(V).max()))
         if shift_invariant:
             width = k * (hi - lo) / 2.0
@@ -189,6 +194,7 @@ def soft_value_iteration(
     lam = check_positive(temperature, name="temperature")
     tol = check_positive(tol, name="tol")
     max_iter = check_int(max_iter, name="max_iter", minimum=1)
+    bonus = lam * math.log(mdp.n_actions)  # the soft maximum exceeds the maximum by at most this
     if mdp.terminal.any():
         # A terminal state earns nothing, no entropy bonus either (V = 0 there). Pinning
         # it breaks T(V + c) = T(V) + gamma c, so the plain contraction bound decides.
@@ -197,8 +203,10 @@ def soft_value_iteration(
         def pinned(Q: np.ndarray) -> np.ndarray:
             return np.where(live, _soft_max(Q, lam), 0.0)
 
-        return _iterate(mdp, r, pinned, tol, max_iter, "soft_value_iteration", shift_invariant=False)
-    return _iterate(mdp, r, lambda Q: _soft_max(Q, lam), tol, max_iter, "soft_value_iteration")
+        return _iterate(
+            mdp, r, pinned, tol, max_iter, "soft_value_iteration", shift_invariant=False, bonus=bonus
+        )
+    return _iterate(mdp, r, lambda Q: _soft_max(Q, lam), tol, max_iter, "soft_value_iteration", bonus=bonus)
 
 
 def greedy_policy(Q: Any, *, atol: float = 1e-9) -> np.ndarray:

@@ -504,6 +504,174 @@ CASES: list[tuple[str, Callable[[Path], object], type[BaseException], str]] = [
 ]
 
 
+
+# -- the hardening audit: silent changes of the caller's data, numerics, files ------------
+def _stepped(env: gym.Env, action: object) -> object:
+    """Reset ``env`` and take one step with ``action``."""
+    env.reset(seed=0)
+    return env.step(action)
+
+
+def _centroid(**change: object) -> cg.Centroid:
+    """A valid 2-state, 2-action Centroid with ``change`` applied to its fields."""
+    fields: dict = dict(
+        reward=np.array([[0.0, -1.0], [-0.5, -0.5]]), model="opt", support=np.array([True, False]),
+        policy=np.array([[1.0, 0.0], [0.5, 0.5]]), counts=np.array([[3, 0], [0, 0]]), pi_min=1e-6,
+        first_visit=False, exact=False, n_episodes=3,
+    )
+    fields.update(change)
+    return cg.Centroid(**fields)
+
+
+def _nested(depth: int) -> dict:
+    root: dict = {}
+    node = root
+    for _ in range(depth):
+        node["a"] = {}
+        node = node["a"]
+    return root
+
+
+def _cyclic() -> dict:
+    d: dict = {}
+    d["self"] = d
+    return d
+
+
+def _complex_policy_file(t: Path) -> str:
+    np.save(t / "p.npy", np.full((16, 4), 0.25 + 0.1j))
+    return str(t / "p.npy")
+
+
+COMPLEX_2x2 = np.array([[1 + 1j, 0], [0, 1]])
+
+CASES += [
+    # Complex numbers are refused, never cast to their real part.
+    (
+        "mdp complex dense transitions",
+        lambda t: cg.TabularMDP(np.ones((2, 2, 2)) * (0.5 + 0.1j), [1, 0], 0.9),
+        TypeError,
+        "transitions must hold real numbers",
+    ),
+    (
+        "mdp complex sparse transitions",
+        lambda t: cg.TabularMDP(sp.csr_array(np.array([[1 + 1j, 0], [1, 0], [1, 0], [1, 0]])), [1, 0], 0.9),
+        TypeError,
+        "transitions must hold real numbers",
+    ),
+    ("value_iteration complex reward", lambda t: cg.value_iteration(MDP, COMPLEX_2x2), TypeError,
+     "reward must hold real numbers"),
+    (
+        "policy_evaluation complex policy",
+        lambda t: cg.policy_evaluation(MDP, HALF * (1 + 0j) + [[0.1j, 0], [0, 0]], ZERO),
+        TypeError,
+        "policy must hold real numbers",
+    ),
+    ("greedy_policy complex Q", lambda t: cg.greedy_policy(COMPLEX_2x2), TypeError,
+     "Q must hold real numbers"),
+    ("boltzmann complex Q", lambda t: cg.boltzmann_policy(COMPLEX_2x2, temperature=1.0), TypeError,
+     "Q must hold real numbers"),
+    (
+        "CentroidReward complex reward",
+        lambda t: cg.CentroidReward(frozen_lake(), np.full((16, 4), 1j)),
+        TypeError,
+        "reward must hold real numbers",
+    ),
+    ("Centroid complex reward", lambda t: _centroid(reward=COMPLEX_2x2), TypeError, "reward must hold real"),
+    (
+        "collect complex policy list",
+        lambda t: cg.collect(frozen_lake(), [[0.25 + 0j] * 4] * 16, n_episodes=1),
+        TypeError,
+        "policy must hold real numbers",
+    ),
+    (
+        "cli collect complex policy file",
+        lambda t: cli(
+            "collect", "FrozenLake-v1", "--policy", _complex_policy_file(t), "--out", str(t / "d.npz")
+        ),
+        CLIFailure,
+        "must hold real numbers",
+    ),
+    # Actions: integers only, as everywhere else.
+    ("DynamicsShift float action", lambda t: _stepped(ce.DynamicsShift(frozen_lake()), 1.7), TypeError,
+     "action must be an integer"),
+    (
+        "CostConstraint float action",
+        lambda t: _stepped(ce.CostConstraint(frozen_lake(), cost=np.ones((16, 4)), budget=1.0), 2.9),
+        TypeError,
+        "action must be an integer",
+    ),
+    (
+        "DynamicsShift numpy float action",
+        lambda t: _stepped(ce.DynamicsShift(frozen_lake(), slip=0.5), np.float64(1.0)),
+        TypeError,
+        "got float64",
+    ),
+    (
+        "CentroidReward bool action",
+        lambda t: _stepped(cg.CentroidReward(frozen_lake(), np.zeros((16, 4))), True),
+        TypeError,
+        "action must be an integer of the Discrete space, got True",
+    ),
+    ("ExpertRecorder bool action", lambda t: _stepped(cg.ExpertRecorder(frozen_lake()), True), TypeError,
+     "action must be an integer of the Discrete action space, got True"),
+    ("ExpertRecorder numpy bool action", lambda t: _stepped(cg.ExpertRecorder(frozen_lake()), np.bool_(True)),
+     TypeError, "action must be an integer"),
+    # Centroid: every field validated.
+    ("Centroid NaN policy", lambda t: _centroid(policy=[[np.nan, 1], [0.5, 0.5]]), ValueError,
+     "policy must be finite"),
+    ("Centroid policy above 1", lambda t: _centroid(policy=[[2.0, 0], [0.5, 0.5]]), ValueError,
+     "policy must hold probabilities in [0, 1], got 2.0 at (s, a) = (0, 0)"),
+    ("Centroid float counts", lambda t: _centroid(counts=[[0.7, 0], [0, 0]]), TypeError,
+     "counts must hold integers"),
+    ("Centroid negative counts", lambda t: _centroid(counts=[[3, -1], [0, 0]]), ValueError,
+     "counts must be non-negative, got -1 at (0, 1)"),
+    ("Centroid float support", lambda t: _centroid(support=[0.3, 0.0]), TypeError,
+     "support must be a bool array"),
+    ("Centroid support of the wrong shape", lambda t: _centroid(support=[True]), ValueError,
+     "support must have shape (2,)"),
+    ("Centroid first_visit as text", lambda t: _centroid(first_visit="no"), TypeError,
+     "first_visit must be True or False, got 'no'"),
+    ("Centroid exact as int", lambda t: _centroid(exact=1), TypeError, "exact must be True or False"),
+    # Numerics: options checked, overflow refused.
+    ("occupancy max_iter = 0", lambda t: cg.occupancy(MDP, HALF, max_iter=0), ValueError,
+     "max_iter must be an integer >= 1, got 0"),
+    ("occupancy tol = -1", lambda t: cg.occupancy(MDP, HALF, tol=-1), ValueError,
+     "tol must be a finite number > 0, got -1"),
+    ("policy_evaluation tol as text", lambda t: cg.policy_evaluation(MDP, HALF, ZERO, tol="tight"), TypeError,
+     "tol must be a positive number, got 'tight'"),
+    ("policy_evaluation max_iter float", lambda t: cg.policy_evaluation(MDP, HALF, ZERO, max_iter=10.0),
+     TypeError, "max_iter must be an integer"),
+    ("boltzmann infinite Q", lambda t: cg.boltzmann_policy(np.array([[np.inf, 0.0]]), temperature=1.0),
+     ValueError, "Q must be finite, got inf at (s, a) = (0, 0)"),
+    ("value_iteration rewards that overflow", lambda t: cg.value_iteration(MDP, np.full((2, 2), 1e307)),
+     ValueError, "beyond what float64 computes safely"),
+    ("policy_evaluation rewards that overflow",
+     lambda t: cg.policy_evaluation(MDP, HALF, np.full((2, 2), 1e307)), ValueError,
+     "beyond what float64 computes safely"),
+    ("soft_value_iteration huge temperature",
+     lambda t: cg.soft_value_iteration(MDP, ZERO, temperature=1e308), ValueError, "temperature * log A"),
+    ("Demonstrations deeply nested metadata", lambda t: DEMOS.__class__(
+        states=[0], actions=[0], episode_starts=[0, 1], n_states=2, n_actions=2, metadata=_nested(5000)),
+     ValueError, "metadata must nest at most 64"),
+    ("Demonstrations metadata that contains itself", lambda t: DEMOS.__class__(
+        states=[0], actions=[0], episode_starts=[0, 1], n_states=2, n_actions=2, metadata=_cyclic()),
+     ValueError, "or it contains itself"),
+    ("MiniGridTabular max_states on an empty room",
+     lambda t: ce.MiniGridTabular(gym.make("MiniGrid-Empty-5x5-v0"), max_states=3), ValueError,
+     "more than max_states=3"),
+    # Files.
+    ("save compress as text", lambda t: DEMOS.save(t / "d.npz", compress="yes"), TypeError,
+     "compress must be a bool or a zlib level 1-9, got 'yes'"),
+    ("save compress level 0", lambda t: DEMOS.save(t / "d.npz", compress=0), TypeError, "zlib level 1-9"),
+    ("save to the empty path", lambda t: DEMOS.save(""), ValueError, "path must name a file"),
+    ("save in a missing folder", lambda t: DEMOS.save(t / "no" / "d.npz"), FileNotFoundError,
+     "does not exist"),
+    ("save onto a folder", lambda t: DEMOS.save(t), ValueError, "it is a folder"),
+    ("load max_bytes as text", lambda t: cg.Demonstrations.load(t / "x.npz", max_bytes="1GB"), ValueError,
+     "max_bytes must be a non-negative integer or None"),
+]
+
 def test_the_audit_covers_at_least_30_bad_inputs():
     assert len(CASES) >= 30
     assert len({case[0] for case in CASES}) == len(CASES)
@@ -598,3 +766,51 @@ def test_loader_refuses_foreign_and_newer_files_with_dataset_error(tmp_path):
             zf.writestr(info.filename, data)
     with pytest.raises(cg.DatasetError, match="schema version"):
         _load_bytes(tmp_path, out.getvalue())
+
+
+def test_recorder_data_is_unchanged_by_a_step_that_returns_a_bad_observation():
+    class Escapes(gym.Env):
+        """Three states; the second step returns observation 7, outside Discrete(3)."""
+
+        observation_space = gym.spaces.Discrete(3)
+        action_space = gym.spaces.Discrete(2)
+
+        def reset(self, *, seed=None, options=None):
+            super().reset(seed=seed)
+            self.t = 0
+            return 0, {}
+
+        def step(self, action):
+            self.t += 1
+            return (1 if self.t == 1 else 7), 0.0, False, False, {}
+
+    rec = cg.ExpertRecorder(Escapes())
+    rec.reset(seed=0)
+    rec.step(1)
+    before = rec.demonstrations()
+    with pytest.raises(ValueError, match="7"):
+        rec.step(0)
+    after = rec.demonstrations()
+    assert after == before and after.n_transitions == 1 and after.final_states.tolist() == [1]
+    assert rec.n_transitions == 1
+    with pytest.raises(gym.error.ResetNeeded):  # the recorder no longer knows the state
+        rec.step(0)
+    rec.reset()  # recording goes on cleanly: the bad step left no trace
+    rec.step(1)
+    assert rec.demonstrations().episode_starts.tolist() == [0, 1, 2]
+
+
+def test_sample_demonstrations_memory_follows_the_transitions_produced():
+    import tracemalloc
+
+    P = np.zeros((2, 2, 2))
+    P[:, :, 1] = 1.0  # state 1 is terminal: every episode is one step long
+    mdp = cg.TabularMDP(P, [1.0, 0.0], 0.9, terminal=[False, True])
+    tracemalloc.start()
+    try:
+        d = cg.sample_demonstrations(mdp, HALF, n_episodes=1000, horizon=10**5, seed=0)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert d.n_transitions == 1000 and d.episode_lengths.tolist() == [1] * 1000
+    assert peak < 2**22, peak  # the old sampler reserved 1000 * 10^5 int64 twice: 1.6 GB
