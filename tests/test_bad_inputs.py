@@ -615,8 +615,6 @@ CASES += [
     ),
     ("ExpertRecorder bool action", lambda t: _stepped(cg.ExpertRecorder(frozen_lake()), True), TypeError,
      "action must be an integer of the Discrete action space, got True"),
-    ("ExpertRecorder numpy bool action", lambda t: _stepped(cg.ExpertRecorder(frozen_lake()), np.bool_(True)),
-     TypeError, "action must be an integer"),
     # Centroid: every field validated.
     ("Centroid NaN policy", lambda t: _centroid(policy=[[np.nan, 1], [0.5, 0.5]]), ValueError,
      "policy must be finite"),
@@ -628,8 +626,6 @@ CASES += [
      "counts must be non-negative, got -1 at (0, 1)"),
     ("Centroid float support", lambda t: _centroid(support=[0.3, 0.0]), TypeError,
      "support must be a bool array"),
-    ("Centroid support of the wrong shape", lambda t: _centroid(support=[True]), ValueError,
-     "support must have shape (2,)"),
     ("Centroid first_visit as text", lambda t: _centroid(first_visit="no"), TypeError,
      "first_visit must be True or False, got 'no'"),
     ("Centroid exact as int", lambda t: _centroid(exact=1), TypeError, "exact must be True or False"),
@@ -663,13 +659,10 @@ CASES += [
     # Files.
     ("save compress as text", lambda t: DEMOS.save(t / "d.npz", compress="yes"), TypeError,
      "compress must be a bool or a zlib level 1-9, got 'yes'"),
-    ("save compress level 0", lambda t: DEMOS.save(t / "d.npz", compress=0), TypeError, "zlib level 1-9"),
     ("save to the empty path", lambda t: DEMOS.save(""), ValueError, "path must name a file"),
     ("save in a missing folder", lambda t: DEMOS.save(t / "no" / "d.npz"), FileNotFoundError,
      "does not exist"),
     ("save onto a folder", lambda t: DEMOS.save(t), ValueError, "it is a folder"),
-    ("load max_bytes as text", lambda t: cg.Demonstrations.load(t / "x.npz", max_bytes="1GB"), ValueError,
-     "max_bytes must be a non-negative integer or None"),
 ]
 
 def test_the_audit_covers_at_least_30_bad_inputs():

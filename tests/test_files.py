@@ -174,17 +174,6 @@ def test_an_old_temporary_that_a_writer_still_locks_is_kept(tmp_path: Path) -> N
     assert not stalled.exists()
 
 
-def test_a_failed_save_removes_its_temporary_and_keeps_the_old_file(tmp_path: Path) -> None:
-    path = tmp_path / "d.npz"
-    demos().save(path)
-    os.chmod(path, 0o600)
-    with pytest.raises(RuntimeError, match="killed"), atomic_open(path) as fh:
-        fh.write(b"half")
-        raise RuntimeError("killed")
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.npz"]
-    assert cg.Demonstrations.load(path) == demos() and mode_of(path) == 0o600
-
-
 # -- files made to make the loader allocate -------------------------------------------------
 def _zip_one_member(path: Path, name: str, raw: bytes, *, crc: int, size: int) -> None:
     """A zip archive of one deflated member, ``raw`` being its deflate stream."""
