@@ -7,9 +7,11 @@ object always gives the same bytes. Nothing is pickled, and loading never execut
 
 Reading is bounded: the header may be at most :data:`MAX_HEADER_BYTES`, every member's
 declared size is checked against the shape and dtype the caller expects *before* it is
-read, and the arrays together may not exceed ``max_bytes`` (default
-:data:`DEFAULT_MAX_BYTES`, raise it for bigger files), so a small hostile file cannot make
-the loader allocate gigabytes. Duplicate member names are refused. Demonstrations, counts
+read, and the arrays together, counted as loaded (8 bytes an entry), may not exceed
+``max_bytes`` (default :data:`DEFAULT_MAX_BYTES`, raise it for bigger files), so a small
+hostile file cannot make the loader allocate gigabytes. Members are read in chunks
+straight into their arrays. Duplicate member names are refused, and only regular files
+are opened (without blocking: a FIFO or a device is refused, never read). Demonstrations, counts
 and centroids all go through :func:`write_archive` and :class:`ArchiveReader`.
 """
 
@@ -65,7 +67,8 @@ def library_version() -> str:
         return "0.0.0"
 
 
-#: The zlib level of ``compress=True`` (chosen by measurement: see the recording benchmark).
+#: The zlib level of ``compress=True``, chosen by measurement (``benchmarks/bench_limits.py``):
+#: the fastest level whose files are within 10% of level 9's on random and on recorded data.
 DEFAULT_COMPRESS_LEVEL = 6
 
 
@@ -134,9 +137,9 @@ class ArchiveReader:
         what: how to call such a file in messages (``"a demonstrations file"``).
         required: the array members (names without ``.npy``) the file must hold.
         optional: the array members it may hold besides.
-        max_bytes: the most bytes all arrays together may take once read, and the
-            most that a table the header implies may take (see :meth:`check_table`);
-            ``None``: no limit.
+        max_bytes: the most bytes all arrays together may take once read (8 bytes an
+            entry: they are returned as int64 or float64), and the most that a table
+            the header implies may take (see :meth:`check_table`); ``None``: no limit.
     """
 
     def __init__(
@@ -160,7 +163,7 @@ class ArchiveReader:
         # Opened without blocking (a FIFO would wait for a writer) and checked on the
         # descriptor itself, so the file cannot be swapped between the check and the read.
         try:
-            fd = os.open(self.path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+            fd = os.open(self.path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
         except FileNotFoundError:
             noun = what.split(" ", 1)[-1]  # "a demonstrations file" -> "demonstrations file"
             raise FileNotFoundError(f"no {noun} at {self.path!r}") from None

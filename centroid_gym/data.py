@@ -367,9 +367,18 @@ class Demonstrations:
         dataset always gives the same bytes.
 
         Args:
-            path: where to write.
+            path: where to write: a new name in an existing folder, a regular file
+                (replaced; its permission bits are kept, a new file gets ``0o666``
+                minus the umask) or a symbolic link to one (its target is replaced).
+                See ``docs/reliability.md``.
             compress: deflate the arrays (smaller, slower to write): ``True`` at the
-                default zlib level, or a level 1-9.
+                default zlib level (6, chosen by measurement), or a level 1-9.
+
+        Raises:
+            ValueError: if ``path`` is empty, or is a folder, a FIFO, a device or a
+                socket (never replaced).
+            FileNotFoundError: if the folder of ``path`` does not exist.
+            TypeError: if ``compress`` is not a bool or a level 1-9.
         """
         header = {
             "format": FORMAT_NAME,
@@ -399,11 +408,12 @@ class Demonstrations:
         Args:
             path: the file.
             max_bytes: the most bytes the file's arrays may take in memory once read
-                (8 bytes an entry, as int64: 8 GiB by default, about
-                5*10^8 transitions), and the most that its
-                ``(n_states, n_actions)`` count table may take (8 bytes an entry); a file
-                that declares more is refused before anything is allocated. Raise it
-                for bigger datasets; ``None`` removes the limit.
+                (8 bytes an entry, as int64: 8 GiB by default, about 5 * 10^8
+                transitions), and the most that its ``(n_states, n_actions)`` count
+                table may take (8 bytes an entry); a file that declares more is refused
+                before anything is allocated. Raise it for bigger datasets; ``None``
+                removes the limit. The header may hold at most 16 MiB whatever
+                ``max_bytes`` says.
 
         Raises:
             FileNotFoundError: if there is no file at ``path``.

@@ -105,7 +105,8 @@ class ExpertRecorder(gym.Wrapper, gym.utils.RecordConstructorArgs):
         state = self._current
         if state is None:
             raise ResetNeeded("ExpertRecorder: call reset() before step() (no episode is running)")
-        a = check_action(action) - self._action_start  # floats and booleans refused
+        # Floats and booleans refused; a Python int (the common case) needs no call.
+        a = (action if type(action) is int else check_action(action)) - self._action_start
         if not 0 <= a < self._n_actions:
             raise ValueError(
                 f"action must be in the Discrete action space [{self._action_start}, "
