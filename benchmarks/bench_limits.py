@@ -236,12 +236,12 @@ def main() -> None:
         peaks = {}
         for label, path in hostile_files(folder, T).items():
             info = measure("load", str(path))
-            peaks[label] = info["cost"]
+            peaks[label] = (info["cost"], info["held"], info["outcome"].split(":")[0])
             rows_mem.append([label, _size(path.stat().st_size), info["outcome"],
                              _size(info["held"]) if info["held"] else "-", _size(info["cost"])])
         info = measure("sample")
         label = "sample_demonstrations, 1000 one-step episodes, horizon=10**6"
-        peaks[label] = info["cost"]
+        peaks[label] = (info["cost"], info["held"], "sampled")
         rows_mem.append([label, "-", info["outcome"], _size(info["held"]), _size(info["cost"])])
 
     rows_z = []
@@ -304,15 +304,27 @@ def main() -> None:
         for lv, x, y in zip(LEVELS, xs, ys, strict=True):
             ax1.annotate("stored" if lv is None else f"level {lv}", (x, y), textcoords="offset points",
                          xytext=(5, 4), fontsize=8)
+        ax1.scatter([r[DEFAULT_COMPRESS_LEVEL][0]], [r[DEFAULT_COMPRESS_LEVEL][2]], s=160, facecolors="none",
+                    edgecolors="red", zorder=3)
     ax1.set_xscale("log")
+    ax1.set_ylim(0, None)
     ax1.set_xlabel(f"save seconds, {T:,} transitions (log scale)")
     ax1.set_ylabel("bytes per transition on disk")
-    ax1.set_title(f"compress=True uses level {DEFAULT_COMPRESS_LEVEL}")
+    ax1.set_title(f"compress=True uses level {DEFAULT_COMPRESS_LEVEL} (circled)")
     ax1.legend(fontsize=8)
     labels = list(peaks)
-    ax2.barh(range(len(labels)), [max(p, 0) / 2**20 for p in peaks.values()], color="#3a7")
-    ax2.set_yticks(range(len(labels)), [lb.replace(" transitions (", "\ntransitions (") for lb in labels],
-                   fontsize=7)
+    ys = np.arange(len(labels))
+    cost = np.array([max(p[0], 0) / 2**20 for p in peaks.values()])
+    held = np.array([p[1] / 2**20 for p in peaks.values()])
+    ax2.barh(ys, cost, color="#3a7", label="peak memory of the call")
+    ax2.scatter(held, ys, marker="|", s=400, color="black", zorder=3, label="arrays the result holds")
+    for y, c, (_, _, outcome) in zip(ys, cost, peaks.values(), strict=True):
+        ax2.annotate(f"{outcome}, {c:.1f} MiB", (c, y), textcoords="offset points", xytext=(4, -3),
+                     fontsize=7)
+    ax2.set_xlim(0, 1.35 * max(cost.max(), held.max(), 1.0))
+    ax2.set_yticks(ys, [lb.replace(" transitions (", "\ntransitions (").replace(", horizon", ",\nhorizon")
+                        for lb in labels], fontsize=7)
+    ax2.legend(fontsize=7, loc="upper right")
     ax2.invert_yaxis()
     ax2.set_xlabel("peak resident memory of the call, MiB")
     ax2.set_title("memory a file or a call costs")
