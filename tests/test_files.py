@@ -264,3 +264,23 @@ def test_max_bytes_counts_the_arrays_as_loaded(tmp_path: Path) -> None:
     assert cg.Demonstrations.load(path, max_bytes=2 * 8000 + 16 + 64) == d
     loaded = cg.Demonstrations.load(path)
     assert not loaded.states.flags.writeable and loaded.states.flags.owndata  # not copied again
+
+
+def test_sizes_beyond_int64_in_a_header_are_a_dataset_error(tmp_path: Path) -> None:
+    import json
+    import zipfile
+
+    path = tmp_path / "d.npz"
+    demos().save(path)
+    with zipfile.ZipFile(path) as zf:
+        contents = {n: zf.read(n) for n in zf.namelist()}
+    header = json.loads(contents["header.json"])
+    header["n_transitions"] = 2**70  # np.prod over such a shape would overflow
+    contents["header.json"] = json.dumps(header).encode()
+    with zipfile.ZipFile(path, "w") as zf:
+        for name, data in contents.items():
+            zf.writestr(name, data)
+    with pytest.raises(cg.DatasetError, match="max_bytes"):
+        cg.Demonstrations.load(path)
+    with pytest.raises(cg.DatasetError, match="must be an unsigned integer array of shape"):
+        cg.Demonstrations.load(path, max_bytes=None)
