@@ -64,8 +64,18 @@ def _as_index_array(x: Any, *, name: str) -> np.ndarray:
     return arr
 
 
-def _check_json(value: Any, path: str) -> None:
-    """Refuse anything whose JSON round trip would not give back an equal value."""
+#: The deepest nesting of lists and dicts that metadata may have (a cycle has no end).
+MAX_METADATA_DEPTH = 64
+
+
+def _check_json(value: Any, path: str, depth: int = 0) -> None:
+    """Refuse anything whose JSON round trip would not give back an equal value, and
+    nesting deeper than :data:`MAX_METADATA_DEPTH` (or a cycle)."""
+    if depth > MAX_METADATA_DEPTH:
+        raise ValueError(
+            f"metadata must nest at most {MAX_METADATA_DEPTH} lists or dicts deep (or it contains "
+            f"itself): {path[:80]}... goes deeper"
+        )
     if value is None or isinstance(value, bool | str | np.bool_):
         return
     if isinstance(value, int | np.integer):
@@ -76,13 +86,13 @@ def _check_json(value: Any, path: str) -> None:
         return
     if isinstance(value, list):
         for i, item in enumerate(value):
-            _check_json(item, f"{path}[{i}]")
+            _check_json(item, f"{path}[{i}]", depth + 1)
         return
     if isinstance(value, dict):
         for key, item in value.items():
             if not isinstance(key, str):
                 raise TypeError(f"metadata must be JSON: {path} has the non-string key {key!r}")
-            _check_json(item, f"{path}[{key!r}]")
+            _check_json(item, f"{path}[{key!r}]", depth + 1)
         return
     raise TypeError(
         f"metadata must be JSON (dict, list, str, int, float, bool, None, or numpy scalars): {path} is "
@@ -359,9 +369,18 @@ class Demonstrations:
         dataset always gives the same bytes.
 
         Args:
-            path: where to write.
+            path: where to write: a new name in an existing folder, a regular file
+                (replaced; its permission bits are kept, a new file gets ``0o666``
+                minus the umask) or a symbolic link to one (its target is replaced).
+                See ``docs/reliability.md``.
             compress: deflate the arrays (smaller, slower to write): ``True`` at the
-                default zlib level, or a level 1-9.
+                default zlib level (6, chosen by measurement), or a level 1-9.
+
+        Raises:
+            ValueError: if ``path`` is empty, or is a folder, a FIFO, a device or a
+                socket (never replaced).
+            FileNotFoundError: if the folder of ``path`` does not exist.
+            TypeError: if ``compress`` is not a bool or a level 1-9.
         """
         header = {
             "format": FORMAT_NAME,
@@ -391,10 +410,12 @@ class Demonstrations:
         Args:
             path: the file.
             max_bytes: the most bytes the file's arrays may take in memory once read
-                (8 GiB by default, about 10^9 transitions), and the most that its
-                ``(n_states, n_actions)`` count table may take (8 bytes an entry); a file
-                that declares more is refused before anything is allocated. Raise it
-                for bigger datasets; ``None`` removes the limit.
+                (8 bytes an entry, as int64: 8 GiB by default, about 5 * 10^8
+                transitions), and the most that its ``(n_states, n_actions)`` count
+                table may take (8 bytes an entry); a file that declares more is refused
+                before anything is allocated. Raise it for bigger datasets; ``None``
+                removes the limit. The header may hold at most 16 MiB whatever
+                ``max_bytes`` says.
 
         Raises:
             FileNotFoundError: if there is no file at ``path``.
@@ -658,6 +679,8 @@ def _read(archive: ArchiveReader) -> Demonstrations:
         if fields["terminated"].size and fields["terminated"].max() > 1:
             raise DatasetError(f"{path!r}: member terminated.npy must hold 0 or 1 only")
         fields["terminated"] = fields["terminated"].astype(bool)
+    for arr in fields.values():
+        arr.setflags(write=False)  # fresh arrays of the loader's own: Demonstrations need not copy them
     try:
         return Demonstrations(
             n_states=n_states,

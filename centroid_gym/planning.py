@@ -10,13 +10,14 @@ rewards and costs on terminal states count as zero (the termination convention o
 
 from __future__ import annotations
 
+import math
 import warnings
 from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
-from centroid_gym._checks import check_int, check_policy, check_positive, check_reward
+from centroid_gym._checks import check_int, check_policy, check_positive, check_real, check_reward
 from centroid_gym.lp import constrained_plan, cost_constraint
 from centroid_gym.mdp import TabularMDP, check_mdp, reachable
 
@@ -49,6 +50,33 @@ def _effective_reward(mdp: TabularMDP, reward: Any, name: str = "reward") -> np.
     return r
 
 
+_LOG10_FLOAT_MAX = math.log10(np.finfo(np.float64).max)
+
+
+def _check_scale(r: np.ndarray, gamma: float, what: str, *, bonus: float = 0.0) -> None:
+    """Refuse rewards whose values (up to ``(max|r| + bonus) / (1 - gamma)``, ``bonus``
+    the soft maximum's entropy term ``temperature * log A``), or the error bounds
+    computed from them (a factor ``2 / (1 - gamma)`` more), would overflow float64."""
+    big = (float(np.abs(r).max()) if r.size else 0.0) + bonus  # inf when the sum overflows
+    if big == 0.0:
+        return
+    # In logarithms: the bounds themselves would overflow.
+    log_values = math.log10(big) - math.log10(1.0 - gamma)
+    if log_values - math.log10(1.0 - gamma) + math.log10(4.0) >= _LOG10_FLOAT_MAX:
+        term = "reward entries (and temperature * log A)" if bonus else "reward entries"
+        raise ValueError(
+            f"{what}: {term} up to {big:.3g} at gamma={gamma:g} give values up to about "
+            f"1e{log_values:.0f}, beyond what float64 computes safely; rescale the reward (a positive "
+            "factor changes no optimal policy)"
+        )
+
+
+def _check_finite_result(x: np.ndarray, what: str) -> np.ndarray:
+    if not np.all(np.isfinite(x)):
+        raise FloatingPointError(f"{what} produced non-finite values (overflow); rescale the inputs")
+    return x
+
+
 def _row_max(Q: np.ndarray) -> np.ndarray:
     """``Q.max(axis=1)`` for ``Q: (S, A)``, one column at a time: numpy's reduction over a
     short contiguous last axis is about five times slower than ``A`` strided maxima."""
@@ -67,6 +95,7 @@ def _iterate(
     what: str,
     *,
     shift_invariant: bool = True,
+    bonus: float = 0.0,
 ):
     """Run ``V <- backup(r + gamma P V)`` until ``V`` is within ``tol * max(1, max|V|)``
     of the fixed point ``V*``, in sup-norm.
@@ -79,6 +108,7 @@ def _iterate(
     sup-norm (an order of magnitude fewer sweeps on random MDPs). Otherwise the plain
     contraction bound ``|V* - T V| <= k max|diff|`` decides.
     """
+    _check_scale(r, mdp.gamma, what, bonus=bonus)
     V = np.zeros(mdp.n_states)
     gamma = mdp.gamma
     k = gamma / (1.0 - gamma)
@@ -88,6 +118,8 @@ def _iterate(
         diff = V_new - V
         V = V_new
         lo, hi = float(diff.min()), float(diff.max())
+        if not math.isfinite(hi - lo):  # overflow (a huge temperature): stop now, not at max_iter
+            _check_finite_result(V, what)
         scale = tol * max(1.0, float(np.abs(V).max()))
         if shift_invariant:
             width = k * (hi - lo) / 2.0
@@ -105,7 +137,9 @@ def _iterate(
             ConvergenceWarning,
             stacklevel=3,
         )
-    return V, r + gamma * mdp.expected_next(V)
+    Q = r + gamma * mdp.expected_next(V)
+    _check_finite_result(Q, what)  # a huge temperature can overflow the soft maximum
+    return V, Q
 
 
 def value_iteration(
@@ -161,6 +195,7 @@ def soft_value_iteration(
     lam = check_positive(temperature, name="temperature")
     tol = check_positive(tol, name="tol")
     max_iter = check_int(max_iter, name="max_iter", minimum=1)
+    bonus = lam * math.log(mdp.n_actions)  # the soft maximum exceeds the maximum by at most this
     if mdp.terminal.any():
         # A terminal state earns nothing, no entropy bonus either (V = 0 there). Pinning
         # it breaks T(V + c) = T(V) + gamma c, so the plain contraction bound decides.
@@ -169,8 +204,10 @@ def soft_value_iteration(
         def pinned(Q: np.ndarray) -> np.ndarray:
             return np.where(live, _soft_max(Q, lam), 0.0)
 
-        return _iterate(mdp, r, pinned, tol, max_iter, "soft_value_iteration", shift_invariant=False)
-    return _iterate(mdp, r, lambda Q: _soft_max(Q, lam), tol, max_iter, "soft_value_iteration")
+        return _iterate(
+            mdp, r, pinned, tol, max_iter, "soft_value_iteration", shift_invariant=False, bonus=bonus
+        )
+    return _iterate(mdp, r, lambda Q: _soft_max(Q, lam), tol, max_iter, "soft_value_iteration", bonus=bonus)
 
 
 def greedy_policy(Q: Any, *, atol: float = 1e-9) -> np.ndarray:
@@ -185,6 +222,7 @@ def greedy_policy(Q: Any, *, atol: float = 1e-9) -> np.ndarray:
     Returns:
         One-hot ``(S, A)`` policy.
     """
+    check_real(Q, name="Q")
     Q = np.asarray(Q, dtype=np.float64)
     if Q.ndim != 2 or Q.shape[1] < 1:
         raise ValueError(f"Q must have shape (S, A), got shape {Q.shape}")
@@ -210,12 +248,14 @@ def boltzmann_policy(Q: Any, *, temperature: float) -> np.ndarray:
     Returns:
         ``(S, A)`` policy.
     """
+    check_real(Q, name="Q")
     Q = np.asarray(Q, dtype=np.float64)
     if Q.ndim != 2:
         raise ValueError(f"Q must have shape (S, A), got shape {Q.shape}")
-    if np.isnan(Q).any():
-        s, a = np.argwhere(np.isnan(Q))[0]
-        raise ValueError(f"Q must not hold NaN, got NaN at (s, a) = ({s}, {a})")
+    if not np.isfinite(Q).all():
+        # exp(inf - inf) is NaN: an infinite Q has no Boltzmann policy.
+        s, a = np.argwhere(~np.isfinite(Q))[0]
+        raise ValueError(f"Q must be finite, got {Q[s, a]} at (s, a) = ({s}, {a})")
     beta = check_positive(temperature, name="temperature")
     z = np.exp((Q - Q.max(axis=1, keepdims=True)) / beta)
     return z / z.sum(axis=1, keepdims=True)
@@ -251,9 +291,10 @@ def _solve(
     iteration contracts in l1, so the l1 change decides).
     """
     S, gamma = mdp.n_states, mdp.gamma
+    _check_scale(rhs, gamma, "policy_evaluation")
     if S <= DIRECT_SOLVE_MAX_STATES:
         dense = M.toarray() if sp.issparse(M) else M
-        return np.linalg.solve(np.eye(S) - gamma * dense, rhs)
+        return _check_finite_result(np.linalg.solve(np.eye(S) - gamma * dense, rhs), "the linear solve")
     k = gamma / (1.0 - gamma)
     x = rhs.copy()
     for _ in range(max_iter):
@@ -287,6 +328,8 @@ def policy_evaluation(
     check_mdp(mdp)
     pi = check_policy(policy, mdp.n_states, mdp.n_actions)
     r = _effective_reward(mdp, reward)
+    tol = check_positive(tol, name="tol")
+    max_iter = check_int(max_iter, name="max_iter", minimum=1)
     r_pi = (pi * r).sum(axis=1)
     return _solve(mdp, policy_transitions(mdp, pi), r_pi, tol, max_iter)
 
@@ -302,6 +345,8 @@ def occupancy(mdp: TabularMDP, policy: Any, *, tol: float = 1e-12, max_iter: int
     """
     check_mdp(mdp)
     pi = check_policy(policy, mdp.n_states, mdp.n_actions)
+    tol = check_positive(tol, name="tol")
+    max_iter = check_int(max_iter, name="max_iter", minimum=1)
     if mdp.terminal.any():
         pi = np.where(mdp.terminal[:, None], 1.0 / mdp.n_actions, pi)
     M = policy_transitions(mdp, pi).T
