@@ -1,12 +1,22 @@
 """The transfer benchmark: every built-in scenario, every method, several seeds.
 
     .venv/bin/python benchmarks/transfer.py            # 5 seeds, all scenarios
-    .venv/bin/python benchmarks/transfer.py --quick    # 2 seeds, three small scenarios
+    .venv/bin/python benchmarks/transfer.py --quick    # 2 seeds, a few small scenarios
 
-Writes under benchmarks/results/: transfer.md (the table, mean ± std over seeds),
-transfer.json (every per-seed score), transfer_suboptimality.png and
-transfer_expected.png (bar charts), and transfer_panels_<scenario>.png (the policy
-panels of each grid scenario, seed 0, in the style of the paper's figures).
+The work is a flat list of independent jobs (plain JSON dicts), each computed by
+``centroid_gym.scenarios.run_job``: one ``reference`` job per (scenario, target discount)
+estimates the expected optimal value under the paper's prior (the only sampled part of
+the prior criterion, shared by every method and seed), and one ``run`` job per
+(scenario, seed) runs every method. ``run_jobs`` maps the function over the jobs
+serially; a parallel runner can replace it, since the tables depend only on the list of
+job results.
+
+Writes under benchmarks/results/: transfer.md (every row, mean ± standard error over
+seeds), transfer_summary.md (the summary table and the prose "where the centroid wins and
+loses", generated from the numbers), transfer.json (every job result), bar charts,
+transfer_slip_sweep.png and transfer_panels_<scenario>.png; the full run also replaces
+the block between the transfer-summary markers in README.md and docs/transfer.md.
+``--quick`` writes *_quick files and touches neither.
 """
 
 from __future__ import annotations
@@ -15,122 +25,452 @@ import argparse
 import json
 import sys
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
-from tqdm.auto import tqdm
 
-from centroid_gym.plotting import plot_bars
-from centroid_gym.scenarios import METHODS, SCENARIOS, markdown_table, plot_run, run_scenario, summarize
+from centroid_gym._io import atomic_open
+from centroid_gym.plotting import plot_bars, plot_curves
+from centroid_gym.scenarios import (
+    SCENARIOS,
+    SLIP_SCENARIOS,
+    SLIP_SWEEP,
+    apply_references,
+    markdown_table,
+    plot_run,
+    run_from_job,
+    run_job,
+    summarize,
+)
 
+ROOT = Path(__file__).resolve().parent.parent
 RESULTS = Path(__file__).resolve().parent / "results"
-QUICK = ("opt-reversed", "birl-reversed", "frozenlake")
+#: gamma' as the tables print it.
+G = "\N{GREEK SMALL LETTER GAMMA}'"
+BEGIN, END = "<!-- BEGIN transfer-summary -->", "<!-- END transfer-summary -->"
+MAIN = tuple(n for n in SCENARIOS if n not in SLIP_SCENARIOS)
+QUICK = (
+    "opt-reversed",
+    "authors-birl",
+    "start-shift-opt",
+    "cliff-slip-0.00",
+    "cliff-slip-0.20",
+    "cliff-slip-0.67",
+)
 #: Budgets of the two slow baselines: MaxEnt gradient steps, PolicyWalk recorded samples
 #: (after a burn-in of half as many). Taxi (500 states, 6 actions) gets smaller ones.
-BASELINE_BUDGET = {"maxent_iter": 100, "policy_walk_samples": 2000}
-SLOW_BASELINES = {"taxi": {"maxent_iter": 20, "policy_walk_samples": 400}}
+BASELINE_BUDGET = {"maxent_iter": 300, "policy_walk_samples": 2000}
+QUICK_BUDGET = {"maxent_iter": 100, "policy_walk_samples": 500}
+SLOW_BASELINES = {"taxi": {"maxent_iter": 30, "policy_walk_samples": 300}}
+#: Draws of the expected optimal value: at least MIN, more (blocks of 500) until its
+#: standard error is 0.2% of the criterion's scale, at most MAX.
+DRAWS = {"n_draws": 1000, "max_draws": 10_000, "rel_stderr": 0.002}
+QUICK_DRAWS = {"n_draws": 300, "max_draws": 1000, "rel_stderr": 0.01}
+#: Convergence thresholds of the table: MaxEnt's largest reward change over the last
+#: half of its steps (relative to the reward's largest entry), PolicyWalk's largest
+#: change of the posterior mean between a chain of half the samples and the full one
+#: (the prior box [-1, 1] has width 2).
+MAXENT_TOL, POLICY_WALK_TOL = 0.01, 0.05
+#: Methods of the summary table, in order; "centroid" is the scenario's own model, estimated.
+SUMMARY = ("centroid", "centroid-exact", "mimic", "bc", "best-case", "maxent", "policy-walk")
+#: Methods drawn in the policy panels.
+PANELS = {
+    "authors-opt": ("centroid-exact", "mimic", "bc", "best-case"),
+    "authors-birl": ("centroid-exact", "mimic", "bc", "best-case"),
+}
+DEFAULT_PANELS = ("mimic", "centroid")
 
 
-def _write(path: Path, text: str) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="2 seeds, three small scenarios")
-    parser.add_argument("--seeds", type=int, default=None, help="number of seeds (default 5, quick 2)")
-    parser.add_argument("--scenarios", nargs="+", choices=list(SCENARIOS), default=None)
-    parser.add_argument("--n-feasible", type=int, default=None, help="feasible reward draws (default 1000)")
-    parser.add_argument("--out", default=str(RESULTS), help="results folder")
-    args = parser.parse_args(argv)
-    names = args.scenarios or (list(QUICK) if args.quick else list(SCENARIOS))
-    seeds = range(args.seeds or (2 if args.quick else 5))
-    n_feasible = args.n_feasible or (300 if args.quick else 1000)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-
-    runs, raw = [], []
-    t_start = time.perf_counter()
-    done: list[str] = []
+def make_jobs(names: Sequence[str], seeds: Sequence[int], *, quick: bool) -> list[dict[str, Any]]:
+    """The flat job list: references first, then one run per (scenario, seed)."""
+    draws = QUICK_DRAWS if quick else DRAWS
+    jobs: list[dict[str, Any]] = []
     for name in names:
-        sc = SCENARIOS[name]
-        options = BASELINE_BUDGET | SLOW_BASELINES.get(name, {})
-        for seed in tqdm(seeds, desc=name, file=sys.stderr):
-            run = run_scenario(sc, seed=seed, n_feasible=n_feasible, **options)
-            runs.append(run)
-            raw.extend(
-                {k: getattr(r, k) for k in r.__dataclass_fields__ if k != "policy"} | {"scenario": name}
-                for r in run.results
-            )
-            if seed == 0 and sc.grid is not None:
-                plot_run(run, out / f"transfer_panels_{name}.png", methods=("mimic", "centroid"))
-        done.append(name)
-        # Rewritten after every scenario, so a long run leaves usable results as it goes.
-        table = report(runs, raw, done, seeds, n_feasible, time.perf_counter() - t_start, out)
-    print(table)
-    print(f"wrote {out / 'transfer.md'} and figures; methods: {', '.join(METHODS)}")
-    return 0
+        for g in SCENARIOS[name].target_gammas:
+            jobs.append({"kind": "reference", "scenario": name, "target_gamma": g, "seed": 0, **draws})
+    for name in names:
+        budget = (QUICK_BUDGET if quick else BASELINE_BUDGET) | SLOW_BASELINES.get(name, {})
+        for seed in seeds:
+            keep = seed == seeds[0] and SCENARIOS[name].grid is not None
+            jobs.append({"kind": "run", "scenario": name, "seed": seed, "policies": keep, **budget})
+    return jobs
 
 
-def report(
-    runs: list, raw: list[dict], names: list[str], seeds: range, n_feasible: int, seconds: float, out: Path
-) -> str:
-    """Write transfer.md, transfer.json and the bar charts for the runs so far."""
-    rows = summarize(runs)
-    table = markdown_table(rows)
+def run_jobs(fn: Callable[[dict[str, Any]], dict[str, Any]], jobs: Sequence[dict[str, Any]]) -> list[dict]:
+    """The serial runner: ``[fn(job) for job in jobs]``, with a progress line on stderr."""
+    out = []
+    t0 = time.perf_counter()
+    for i, job in enumerate(jobs):
+        out.append(fn(job))
+        label = f"{job['kind']} {job['scenario']} " + (f"seed {job['seed']}" if job["kind"] == "run" else "")
+        print(f"[{i + 1}/{len(jobs)} {time.perf_counter() - t0:6.0f} s] {label}", file=sys.stderr)
+    return out
+
+
+# -- aggregation: a function of the job results alone ------------------------------------------
+def _cell(row: dict[str, Any] | None, key: str = "suboptimality") -> str:
+    if row is None or not np.isfinite(row[key]):
+        return "n/a"
+    return f"{row[key]:.2f} ± {row[key + '_se']:.2f}"
+
+
+def _index(rows: list[dict[str, Any]]) -> dict[tuple[str, float, str], dict[str, Any]]:
+    return {(r["scenario"], r["gamma'"], r["method"]): r for r in rows}
+
+
+def _convergence(results: list[dict]) -> dict[str, dict[str, float]]:
+    """Per scenario: the worst (largest) convergence measure over seeds."""
+    conv: dict[str, dict[str, float]] = {}
+    for res in results:
+        if res["kind"] != "run":
+            continue
+        c = conv.setdefault(res["scenario"], {})
+        for k, v in res["diagnostics"].items():
+            c[k] = max(c.get(k, -np.inf), v) if "ess" not in k else min(c.get(k, np.inf), v)
+    return conv
+
+
+def summary_text(results: list[dict], *, figures: str) -> str:
+    """The summary table and the prose "where the centroid wins and loses", from the numbers.
+    ``figures``: the relative path prefix of the figures (for links)."""
+    rows = summarize(apply_references(results))
+    idx = _index(rows)
+    refs = [r for r in results if r["kind"] == "reference"]
+    scen = list(dict.fromkeys(r["scenario"] for r in rows))
+    seeds = max(r["seeds"] for r in rows)
     lines = [
-        "# Transfer benchmark",
+        f"| scenario | {G} | N | "
+        + " | ".join(SUMMARY)
+        + " | E regret (prior): centroid-exact / best other |",
+        "|" + "---|" * (len(SUMMARY) + 4),
+    ]
+    wins, losses, ties, exact_best, estimation = [], [], [], 0, []
+    n_groups = 0
+    for name in scen:
+        sc = SCENARIOS[name]
+        for g in sc.target_gammas:
+            own = idx.get((name, g, f"centroid-{sc.model}"))
+            if own is None:
+                continue
+            n_groups += 1
+            cells = []
+            subs = {}
+            for m in SUMMARY:
+                row = own if m == "centroid" else idx.get((name, g, m))
+                cells.append(_cell(row))
+                if row is not None and np.isfinite(row["suboptimality"]):
+                    subs[m] = row
+            # Prior criterion: the exact centroid against the best other method.
+            ex = idx.get((name, g, "centroid-exact"))
+            others = [
+                r
+                for (n2, g2, m), r in idx.items()
+                if n2 == name
+                and g2 == g
+                and m not in ("centroid-exact", "oracle")
+                and not m.startswith("centroid")
+            ]
+            prior = "n/a"
+            if ex is not None and others and np.isfinite(ex["expected_suboptimality"]):
+                best_other = min(others, key=lambda r: r["expected_suboptimality"])
+                prior = (
+                    f"{ex['expected_suboptimality']:.3f} / {best_other['expected_suboptimality']:.3f} "
+                    f"({best_other['method']})"
+                )
+                if ex["expected_suboptimality"] <= best_other["expected_suboptimality"] + 1e-12:
+                    exact_best += 1
+            lines.append(f"| {name} | {g:g} | {sc.n_episodes} | " + " | ".join(cells) + f" | {prior} |")
+            # Wins and losses by the true reward: the estimated centroid against the best
+            # baseline (every method but the centroids and the oracle), within 2 standard errors.
+            base = {m: r for m, r in subs.items() if m not in ("centroid", "centroid-exact")}
+            if own is not None and base:
+                bm, br = min(base.items(), key=lambda kv: kv[1]["suboptimality"])
+                diff = own["suboptimality"] - br["suboptimality"]
+                tol = 2 * np.hypot(own["suboptimality_se"], br["suboptimality_se"]) + 0.005
+                label = f"`{name}` ({G} {g:g}): centroid {own['suboptimality']:.2f}, best baseline {bm} " + (
+                    f"{br['suboptimality']:.2f}"
+                )
+                (ties if abs(diff) <= tol else wins if diff < 0 else losses).append(label)
+            if ex is not None and own is not None and own["suboptimality"] - ex["suboptimality"] > 0.05:
+                estimation.append(
+                    f"`{name}` ({G} {g:g}): estimated {own['suboptimality']:.2f}, "
+                    f"exact {ex['suboptimality']:.2f}"
+                )
+    conv = _convergence(results)
+    me_bad = sorted(n for n, c in conv.items() if c.get("maxent_change", 0) > MAXENT_TOL)
+    pw_bad = sorted(n for n, c in conv.items() if c.get("policy_walk_change", 0) > POLICY_WALK_TOL)
+    sweep = [n for n in SLIP_SCENARIOS if n in scen]
+    text = [
+        f"Normalised suboptimality under the expert's true reward in M' (0 = the oracle that plans "
+        f"with it, 1 = the uniform random policy), mean ± standard error over {seeds} seeds (the "
+        "standard deviation of the seeds over the square root of their number). *centroid* is the "
+        "centroid of the scenario's own model estimated from the N demonstrations, *centroid-exact* "
+        "the closed form for the known expert. The last column is the criterion the centroid "
+        "minimises: the expected regret under the paper's prior over the feasible set (exact up "
+        "to the normalisation; see the full table for its standard errors).",
         "",
-        f"{len(seeds)} seeds per scenario; {n_feasible} feasible-set reward draws per seed; "
-        f"{seconds:.0f} s in all (a shared 2-core machine: times are rough, "
-        "compare them within a row of scenarios only). MaxEnt and PolicyWalk ran with "
-        f"{BASELINE_BUDGET}.",
+        *lines,
+        "",
+        "Where the centroid wins and loses (generated from the table above; a difference within "
+        "two standard errors counts as a tie):",
+        "",
+        f"- **By its own criterion** (expected regret under the paper's prior), the exact centroid is "
+        f"the best method in {exact_best} of {n_groups} scenario rows, as the theory says: each "
+        "method's expected value is computed exactly, so this ranking carries no sampling noise.",
+        f"- **Wins** by the true reward ({len(wins)} rows): " + ("; ".join(wins) or "none") + ".",
+        f"- **Ties** ({len(ties)} rows): " + ("; ".join(ties) or "none") + ".",
+        f"- **Losses** ({len(losses)} rows): " + ("; ".join(losses) or "none") + ".",
+    ]
+    if estimation:
+        text.append(
+            "- **Due to estimation, not to the method** (the estimated centroid more than 0.05 behind "
+            "the exact one): " + "; ".join(estimation) + "."
+        )
+    if sweep:
+        pts = []
+        for n in sweep:
+            r = idx.get((n, SCENARIOS[n].target_gammas[0], "centroid-opt"))
+            if r is not None:
+                pts.append(f"{SLIP_SWEEP[SLIP_SCENARIOS.index(n)]:.2f}: {r['suboptimality']:.2f}")
+        text.append(
+            "- **Slip sweep** (CliffWalking, probability q of a sideways move in M'): the OPT centroid's "
+            "suboptimality by q is " + ", ".join(pts) + ". The expert's shortest path runs along the "
+            "cliff edge, which is its whole support; the centroid replays it, and the more the floor "
+            "slips the more often that path falls. Past the point where the curve crosses 1 it is "
+            "worse than random: a property of the method (it trusts the demonstrated states), not a bug."
+        )
+    text.append(
+        f"- **Budgets of the slow baselines**: MaxEnt changed its reward by more than {MAXENT_TOL:g} "
+        f"(relative) over the last half of its steps in {len(me_bad)} of {len(conv)} scenarios"
+        + (f" ({', '.join(me_bad)})" if me_bad else "")
+        + f"; PolicyWalk's posterior mean moved by more than {POLICY_WALK_TOL:g} between a chain of half "
+        f"the samples and the full one in {len(pw_bad)} of {len(conv)} scenarios: "
+        + (
+            "these did **not converge**, and their rows are what their budgets give."
+            if pw_bad or me_bad
+            else "all converged."
+        )
+    )
+    text += [
+        "",
+        f"![slip sweep]({figures}transfer_slip_sweep.png)",
+        "",
+        f"![authors' setup, OPT]({figures}transfer_panels_authors-opt.png)",
+        "",
+        f"![authors' setup, BIRL]({figures}transfer_panels_authors-birl.png)",
+        "",
+        f"Full table with every metric and standard error: [transfer.md]({figures}transfer.md).",
+    ]
+    del refs
+    return "\n".join(text) + "\n"
+
+
+def report(results: list[dict], names: Sequence[str], *, quick: bool, seconds: float, out: Path) -> str:
+    """Write the tables, the summary and the figures; return the full table."""
+    sfx = "_quick" if quick else ""
+    flat = apply_references(results)
+    rows = summarize(flat)
+    table = markdown_table(rows)
+    refs = [r for r in results if r["kind"] == "reference"]
+    conv = _convergence(results)
+    budget = QUICK_BUDGET if quick else BASELINE_BUDGET
+    draws = QUICK_DRAWS if quick else DRAWS
+    lines = [
+        "# Transfer benchmark" + (" (quick run)" if quick else ""),
+        "",
+        f"{max(r['seeds'] for r in rows)} seeds per scenario; {seconds:.0f} s in all on a shared "
+        "2-core machine (times are rough). Every cell is the mean ± the standard error over seeds.",
         "",
         "Columns: *subopt. (true r)*: normalised suboptimality under the true reward in M' "
-        "(0 = oracle, 1 = uniform random policy); *E subopt. (paper prior)*: the same scale under "
-        "the mean of rewards drawn from the expert's feasible set under the paper's prior (the "
-        "criterion the centroid minimises; `centroid-exact` is the closed form for the known "
-        "expert and must be 0 up to sampling error); *E subopt. (hypercube)*: under PolicyWalk's "
-        "posterior mean with the uniform hypercube prior (PolicyWalk is 0 by construction); "
-        "*L1 to d_E*: occupancy distance to the expert's (MIMIC's criterion); *violation*: expected "
-        "cost above the budget; *time*: the method's wall time.",
+        "(0 = oracle, 1 = uniform random policy). *E regret (paper prior)*: the expected regret "
+        "under the paper's prior over the expert's feasible set, `(E max J - J(pi; E[r])) / "
+        "(E max J - J(unif; E[r]))`: each policy's expected value is exact (`E[r]` is closed "
+        "form, a rescaling of the exact centroid), only the expected optimal value `E max J` is "
+        "estimated, once per scenario and discount from the draws listed below and shared by every "
+        "method and seed; the bracket is the standard error that estimate adds (the same draws "
+        "for every method, so it shifts all methods of a row group together and never changes "
+        "their order). No method reaches 0 unless one policy is optimal for every reward of the "
+        "set; `centroid-exact` (the closed form for the known expert) is the best possible "
+        "for OPT experts and for MCE/BIRL experts whose support is every state. "
+        "*E subopt. (hypercube)*: under PolicyWalk's posterior mean with the uniform "
+        "hypercube prior (PolicyWalk is 0 by construction). *L1 to d_E*: occupancy distance to "
+        "the expert's (MIMIC's criterion). *violation*: expected cost above the budget. *time*: "
+        "the method's wall time (MaxEnt and PolicyWalk run once per seed; their time is repeated "
+        "on each discount's row).",
         "",
         "Methods: `centroid-opt|mce|birl` (estimated from the demonstrations), `centroid-exact` "
         "(closed form, known expert, the scenario's model), `mimic`, `bc` (BC transfer), "
         "`best-case` (one random feasible reward), `maxent` (MaxEnt IRL), `policy-walk` (Bayesian "
-        "IRL, hypercube prior), `oracle` (plans with the true reward).",
+        f"IRL, hypercube prior), `oracle` (plans with the true reward). Budgets: {budget}"
+        + (f", Taxi {SLOW_BASELINES['taxi']}" if "taxi" in names else "")
+        + ".",
         "",
-        "Scenarios:",
+        "## Scenarios",
         "",
     ]
     for name in names:
         sc = SCENARIOS[name]
-        extra = f" Slow baselines ran with {SLOW_BASELINES[name]}." if name in SLOW_BASELINES else ""
         lines.append(
             f"- `{name}`: {sc.title}. Model {sc.model.upper()}"
             + (f" (temperature {sc.temperature:g})" if sc.model != "opt" else "")
             + f", gamma {sc.gamma:g}, gamma' {', '.join(f'{g:g}' for g in sc.target_gammas)}, "
-            f"N = {sc.n_episodes}, H = {sc.horizon}.{' ' + sc.note if sc.note else ''}{extra}"
+            f"N = {sc.n_episodes}, H = {sc.horizon}"
+            + (", hard constraint (budget 0)" if sc.budget == 0 else "")
+            + f".{' ' + sc.note if sc.note else ''}"
         )
-    lines += ["", table]
-    _write(out / "transfer.md", "\n".join(lines))
-    _write(out / "transfer.json", json.dumps(raw, indent=1, default=float))
+    lines += [
+        "",
+        "## Expected optimal value under the prior (the normalisation)",
+        "",
+        f"At least {draws['n_draws']} draws, more in blocks of 500 until the standard error is "
+        f"{draws['rel_stderr']:g} of the scale, at most {draws['max_draws']}.",
+        "",
+        "| scenario | gamma' | E max J | standard error | draws |",
+        "|---|---|---|---|---|",
+        *(
+            f"| {r['scenario']} | {r['target_gamma']:g} | {r['optimal_value']:.4f} | "
+            f"{r['optimal_stderr']:.4f} | {r['n_draws']} |"
+            for r in refs
+        ),
+        "",
+        "## Convergence of the slow baselines",
+        "",
+        f"MaxEnt: the largest change of its reward over the last half of the steps, relative to the "
+        f"reward's largest entry, and the final occupancy gap `||d_E - d_pi||_1`; PolicyWalk: the "
+        "largest change of the posterior mean between a chain of half the samples and the full one "
+        "(the prior box has width 2), and the smallest median effective sample size. Worst over "
+        f"seeds; converged means change <= {MAXENT_TOL:g} (MaxEnt) and <= {POLICY_WALK_TOL:g} (PolicyWalk).",
+        "",
+        "| scenario | MaxEnt change | MaxEnt gap | converged | PolicyWalk change | median ESS | converged |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name in names:
+        c = conv.get(name, {})
+        if not c:
+            continue
+        lines.append(
+            f"| {name} | {c['maxent_change']:.3f} | {c['maxent_gap']:.4f} | "
+            f"{'yes' if c['maxent_change'] <= MAXENT_TOL else 'no'} | {c['policy_walk_change']:.3f} | "
+            f"{c['policy_walk_ess_median']:.1f} | "
+            f"{'yes' if c['policy_walk_change'] <= POLICY_WALK_TOL else 'no'} |"
+        )
+    lines += ["", "## Every row", "", table]
+    with atomic_open(out / f"transfer{sfx}.md", "w") as fh:
+        fh.write("\n".join(lines))
+    stripped = [
+        {**r, "results": [{k: v for k, v in row.items() if k != "policy"} for row in r["results"]]}
+        if r["kind"] == "run"
+        else r
+        for r in results
+    ]
+    with atomic_open(out / f"transfer{sfx}.json", "w") as fh:
+        json.dump(stripped, fh, indent=1)
+    summary = summary_text(results, figures="")
+    with atomic_open(out / f"transfer_summary{sfx}.md", "w") as fh:
+        fh.write("# Transfer benchmark: where the centroid wins and loses\n\n" + summary)
 
+    # Bar charts of the main scenarios.
     for key, fname, label in (
-        ("suboptimality", "transfer_suboptimality.png", "normalised suboptimality (true reward)"),
-        ("expected_suboptimality", "transfer_expected.png", "E suboptimality (paper prior)"),
+        ("suboptimality", "transfer_suboptimality", "normalised suboptimality (true reward)"),
+        ("expected_suboptimality", "transfer_expected", "E regret (paper prior)"),
     ):
         values: dict[str, dict[str, float]] = {}
         errors: dict[str, dict[str, float]] = {}
         for r in rows:
+            own = f"centroid-{SCENARIOS[r['scenario']].model}"
+            estimated = r["method"] in ("centroid-opt", "centroid-mce", "centroid-birl")
+            if (
+                r["scenario"] in SLIP_SCENARIOS
+                or r["method"] == "oracle"
+                or (estimated and r["method"] != own)
+            ):
+                continue
+            m = "centroid" if r["method"] == own else r["method"]
             group = "{} g'={:g}".format(r["scenario"], r["gamma'"])
-            values.setdefault(group, {})[r["method"]] = float(np.clip(r[key], -0.5, 2.5))
-            errors.setdefault(group, {})[r["method"]] = r[key + "_std"]
-        title = f"{label}: 0 = best, 1 = uniform"
-        plot_bars(values, errors=errors, ylabel=label, title=title, path=out / fname)
+            values.setdefault(group, {})[m] = float(np.clip(r[key], -0.5, 2.5))
+            errors.setdefault(group, {})[m] = r[key + "_se"]
+        if values:
+            plot_bars(
+                values,
+                errors=errors,
+                ylabel=label,
+                title=f"{label}: 0 = best, 1 = uniform",
+                path=out / f"{fname}{sfx}.png",
+            )
+
+    # The slip sweep: one line per method, x = probability of a sideways move.
+    sweep = [n for n in SLIP_SCENARIOS if n in names]
+    if sweep:
+        idx = _index(rows)
+        qs = [SLIP_SWEEP[SLIP_SCENARIOS.index(n)] for n in sweep]
+        curves = {}
+        for m in ("centroid-opt", "mimic", "bc", "best-case", "maxent", "policy-walk"):
+            ys = [idx[(n, SCENARIOS[n].target_gammas[0], m)] for n in sweep]
+            curves[m] = (qs, [y["suboptimality"] for y in ys], [y["suboptimality_se"] for y in ys])
+        curves["uniform policy"] = (qs, [1.0] * len(qs))
+        plot_curves(
+            curves,
+            xlabel="probability of a sideways move in M' (0: the expert's deterministic cliff)",
+            ylabel="normalised suboptimality (true reward)",
+            title="CliffWalking slip sweep: 0 = oracle, 1 = uniform",
+            dashed=("uniform policy",),
+            path=out / f"transfer_slip_sweep{sfx}.png",
+        )
+
+    # Policy panels of each grid scenario, from the first seed's job.
+    for res in results:
+        if res["kind"] != "run" or not res["results"] or "policy" not in res["results"][0]:
+            continue
+        name = res["scenario"]
+        if name in SLIP_SCENARIOS and name not in (SLIP_SCENARIOS[0], SLIP_SCENARIOS[-1]):
+            continue
+        run = run_from_job(res)
+        plot_run(run, out / f"transfer_panels_{name}{sfx}.png", methods=PANELS.get(name, DEFAULT_PANELS))
     return table
+
+
+def replace_block(path: Path, block: str) -> bool:
+    """Replace the text between the transfer-summary markers of ``path``; False if it has none."""
+    if not path.is_file():
+        return False
+    text = path.read_text()
+    if BEGIN not in text or END not in text:
+        return False
+    head, rest = text.split(BEGIN, 1)
+    _, tail = rest.split(END, 1)
+    with atomic_open(path, "w") as fh:
+        fh.write(head + BEGIN + "\n" + block + END + tail)
+    return True
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="2 seeds, a few small scenarios")
+    parser.add_argument("--seeds", type=int, default=None, help="number of seeds (default 5, quick 2)")
+    parser.add_argument("--scenarios", nargs="+", choices=list(SCENARIOS), default=None)
+    parser.add_argument("--out", default=str(RESULTS), help="results folder")
+    args = parser.parse_args(argv)
+    names = list(args.scenarios or (QUICK if args.quick else SCENARIOS))
+    seeds = list(range(args.seeds or (2 if args.quick else 5)))
+    if len(seeds) < 2:
+        parser.error("--seeds must be at least 2 (standard errors over seeds)")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    results = run_jobs(run_job, make_jobs(names, seeds, quick=args.quick))
+    table = report(results, names, quick=args.quick, seconds=time.perf_counter() - t0, out=out)
+    print(table)
+    if not args.quick and out.resolve() == RESULTS.resolve():
+        for path, prefix in (
+            (ROOT / "README.md", "benchmarks/results/"),
+            (ROOT / "docs" / "transfer.md", "../benchmarks/results/"),
+        ):
+            if replace_block(path, summary_text(results, figures=prefix)):
+                print(f"updated the transfer summary in {path.name}")
+    print(f"wrote {out / ('transfer' + ('_quick' if args.quick else '') + '.md')} and figures")
+    return 0
 
 
 if __name__ == "__main__":

@@ -25,16 +25,22 @@ from centroid_gym.data import DatasetError, Demonstrations
 # Transfer metrics (evaluation): suboptimality, expected suboptimality, L1, violation.
 from centroid_gym.evaluation import (
     Estimate,
+    PriorCriterion,
     constraint_violation,
+    control_variate_mean,
     expected_cost,
     expected_suboptimality,
+    normalized_regret,
     normalized_suboptimality,
     occupancy_l1,
+    optimal_values,
     policy_value,
+    prior_criterion,
+    prior_suboptimality,
 )
 
 # Feasible-set sampling (feasible): random rewards of the expert's feasible set.
-from centroid_gym.feasible import sample_feasible_rewards, sample_hypercube_rewards
+from centroid_gym.feasible import feasible_reward_mean, sample_feasible_rewards, sample_hypercube_rewards
 
 # Foundation: the model and the planners.
 from centroid_gym.lp import constrained_plan, flow_constraints, policy_from_occupancy
@@ -68,6 +74,7 @@ __all__ = [
     "Demonstrations",
     "Estimate",
     "ExpertRecorder",
+    "PriorCriterion",
     "QLearning",
     "TabularMDP",
     "TabularModel",
@@ -76,21 +83,27 @@ __all__ = [
     "collect",
     "constrained_plan",
     "constraint_violation",
+    "control_variate_mean",
     "estimate_centroid",
     "exact_centroid",
     "expected_cost",
     "expected_suboptimality",
     "expert_policy",
+    "feasible_reward_mean",
     "flow_constraints",
     "greedy_policy",
+    "normalized_regret",
     "normalized_suboptimality",
     "occupancy",
     "occupancy_l1",
+    "optimal_values",
     "plan",
     "policy_evaluation",
     "policy_from_occupancy",
     "policy_transitions",
     "policy_value",
+    "prior_criterion",
+    "prior_suboptimality",
     "sample_bound",
     "sample_demonstrations",
     "sample_feasible_rewards",

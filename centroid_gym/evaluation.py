@@ -8,6 +8,13 @@ answering a different question.
   rewards (for instance rewards drawn from the feasible set under the paper's prior,
   the criterion of eq. ``avg case``, whose optimum is the centroid's policy by
   ``prop: avg case rewritten``), with a standard error over the draws.
+* :func:`prior_criterion` and :func:`prior_suboptimality`: the same scale under the
+  paper's prior over the expert's feasible set, computed *exactly* where it can be. By
+  linearity ``E_r[J(pi; r)] = J(pi; E[r])``, and ``E[r]`` is closed-form
+  (:func:`centroid_gym.feasible.feasible_reward_mean`, a rescaling of the centroid), so
+  each policy's expected value carries no sampling error; only the normalisation, the
+  expected optimal value ``E_r[max_pi J(pi; r)]``, is estimated from draws, once, shared
+  by every policy (:func:`optimal_values` plans all draws at once).
 * :func:`occupancy_l1`: ``||d_{M', pi} - d_{M, pi_E}||_1``, the criterion MIMIC
   minimises (appendix ``apx: match occupancy measure``).
 * :func:`constraint_violation`: how far ``V^pi(mu0'; c)`` exceeds the budget.
@@ -28,12 +35,18 @@ from centroid_gym.planning import occupancy, plan
 
 __all__ = [
     "Estimate",
+    "PriorCriterion",
     "constraint_violation",
+    "control_variate_mean",
     "expected_cost",
     "expected_suboptimality",
+    "normalized_regret",
     "normalized_suboptimality",
     "occupancy_l1",
+    "optimal_values",
     "policy_value",
+    "prior_criterion",
+    "prior_suboptimality",
 ]
 
 
@@ -166,9 +179,7 @@ def expected_suboptimality(
     return Estimate(float(gap.mean() / scale), float(gap.std(ddof=1) / np.sqrt(gap.size) / abs(scale)))
 
 
-def occupancy_l1(
-    target_mdp: TabularMDP, policy: Any, source_mdp: TabularMDP, expert_policy: Any
-) -> float:
+def occupancy_l1(target_mdp: TabularMDP, policy: Any, source_mdp: TabularMDP, expert_policy: Any) -> float:
     """``||d_{M', pi} - d_{M, pi_E}||_1`` over state-action pairs (appendix
     ``apx: match occupancy measure``); both occupancies are normalised, so the value
     lies in ``[0, 2]``.
@@ -185,3 +196,188 @@ def occupancy_l1(
             f"{(target_mdp.n_states, target_mdp.n_actions)} and {(source_mdp.n_states, source_mdp.n_actions)}"
         )
     return float(np.abs(occupancy(target_mdp, policy) - occupancy(source_mdp, expert_policy)).sum())
+
+
+# -- the exact prior criterion -----------------------------------------------------------
+def _safe_actions(mdp: TabularMDP, cost: np.ndarray) -> np.ndarray:
+    """``(S, A)`` bool: the pairs a policy meeting ``V(mu0; cost) <= 0`` may use from a
+    state it can reach (``cost >= 0``): zero cost and every successor safe, the greatest
+    fixed point (a state is safe when it has such an action)."""
+    P = mdp.sparse_transitions()
+    S, A = mdp.n_states, mdp.n_actions
+    free = _live(mdp, cost) <= 0.0
+    safe = np.ones(S, dtype=bool)
+    while True:
+        leak = np.asarray(P @ (~safe).astype(np.float64)).reshape(S, A) > 0.0
+        allowed = free & ~leak
+        now = allowed.any(axis=1)
+        if np.array_equal(now, safe):
+            return allowed
+        safe = now
+
+
+def optimal_values(
+    mdp: TabularMDP,
+    rewards: Any,
+    *,
+    cost: Any = None,
+    budget: float | None = None,
+    tol: float = 1e-9,
+    max_iter: int = 1_000_000,
+) -> np.ndarray:
+    """``max_pi V^pi(mu0; r_i)`` for every reward ``r_i`` of ``rewards: (n, S, A)``, as ``(n,)``.
+
+    Without a constraint, one value iteration over all draws at once (each sweep is one
+    sparse product with an ``(S, n)`` block), stopped on MacQueen's bounds once every
+    draw is within ``tol * max(1, max|V|)`` of its optimum (the midpoint is returned). A
+    hard constraint (``budget = 0``, ``cost >= 0``, the paper's forbidden cells) is the
+    same iteration restricted to the pairs that keep the cost at 0 forever, which is what
+    the occupancy LP of :func:`~centroid_gym.plan` optimises over; any other budget plans
+    each draw with the LP.
+
+    Raises:
+        ValueError: on rewards of the wrong shape, a cost without a budget (or the
+            reverse), or a start from which the hard constraint cannot be met.
+    """
+    mdp = check_mdp(mdp)
+    S, A, gamma = mdp.n_states, mdp.n_actions, mdp.gamma
+    R = as_float_array(rewards, name="rewards")
+    if R.ndim != 3 or R.shape[1:] != (S, A) or R.shape[0] < 1:
+        raise ValueError(f"rewards must have shape (n, {S}, {A}) with n >= 1, got shape {R.shape}")
+    if (cost is None) != (budget is None):
+        raise ValueError("optimal_values got only one of cost= and budget=: pass both, or neither")
+    R = _live(mdp, R)
+    allowed = None
+    if cost is not None:
+        c = check_reward(cost, S, A, name="cost")
+        if isinstance(budget, bool) or not isinstance(budget, int | float | np.integer | np.floating):
+            raise TypeError(f"budget must be a number, got {describe(budget)}")
+        if budget != 0 or (c < 0).any():
+            return np.array([policy_value(mdp, plan(mdp, r, cost=c, budget=budget), r) for r in R])
+        allowed = _safe_actions(mdp, c)
+        if (mdp.initial[~allowed.any(axis=1)] > 0).any():
+            raise ValueError("budget=0 cannot be met: the start reaches a cost with positive probability")
+    P = mdp.sparse_transitions()
+    n = R.shape[0]
+    Rt = np.ascontiguousarray(R.transpose(1, 2, 0)).reshape(S * A, n)  # (S*A, n)
+    if allowed is not None:
+        Rt[~allowed.ravel()] = -np.inf
+        safe = allowed.any(axis=1)
+    V = np.zeros((S, n))
+    k = gamma / (1.0 - gamma) if gamma > 0 else 0.0
+    for _ in range(max_iter):
+        Q = Rt + gamma * (P @ V)
+        V_new = Q.reshape(S, A, n).max(axis=1)
+        if allowed is not None:
+            V_new[~safe] = 0.0  # never reached by an allowed action; keeps the products finite
+        diff = V_new - V if allowed is None else (V_new - V)[safe]
+        lo, hi = diff.min(axis=0), diff.max(axis=0)
+        V = V_new
+        scale = np.maximum(1.0, np.abs(V).max(axis=0))
+        if np.all(k * (hi - lo) <= tol * scale):
+            break
+    else:
+        raise RuntimeError(f"optimal_values did not converge in max_iter={max_iter} sweeps")
+    mid = V + k * (lo + hi) / 2.0
+    if allowed is not None:
+        mid[~safe] = 0.0
+    return mdp.initial @ mid
+
+
+def control_variate_mean(y: Any, x: Any, x_mean: float) -> Estimate:
+    """The mean of ``y: (n,)`` with the control variate ``x: (n,)`` whose exact mean is
+    ``x_mean``: ``mean(y) - b (mean(x) - x_mean)`` with the regression coefficient
+    ``b = cov(x, y) / var(x)`` (0 when ``x`` is constant), and its standard error
+    ``std(y - b x) / sqrt(n)``. The estimated ``b`` adds a bias of order ``1/n`` only."""
+    y = as_float_array(y, name="y")
+    x = as_float_array(x, name="x")
+    if y.ndim != 1 or x.shape != y.shape or y.size < 2:
+        raise ValueError(
+            f"y and x must be (n,) arrays of the same shape with n >= 2, got {y.shape}, {x.shape}"
+        )
+    xc = x - x.mean()
+    var = float(xc @ xc)
+    b = float(xc @ (y - y.mean())) / var if var > 1e-300 else 0.0
+    adjusted = y - b * x
+    return Estimate(float(y.mean() - b * (x.mean() - x_mean)), float(adjusted.std(ddof=1) / np.sqrt(y.size)))
+
+
+class PriorCriterion(NamedTuple):
+    """What scores a policy under the paper's prior in ``M'`` (see :func:`prior_criterion`)."""
+
+    mean_reward: np.ndarray
+    """``(S, A)``, ``E[r]`` over the prior (exact)."""
+    optimal_value: float
+    """The estimate of ``E_r[max_pi J(pi; r)]`` (the mean of the draws' optimal values)."""
+    optimal_stderr: float
+    """Its standard error over the draws."""
+    uniform_value: float
+    """``J(unif; E[r])`` (exact)."""
+    n_draws: int
+    """Draws behind :attr:`optimal_value`."""
+
+
+def normalized_regret(
+    value: float, uniform_value: float, optimal_value: float, optimal_stderr: float
+) -> Estimate:
+    """``(M - J(pi)) / (M - J(unif))`` with ``M`` an estimate of the expected optimal value,
+    and its standard error by the delta method: ``|J(pi) - J(unif)| / (M - J(unif))^2``
+    times the error of ``M``. ``(nan, nan)`` when ``M <= J(unif)``."""
+    scale = optimal_value - uniform_value
+    if not scale > 1e-12 * max(1.0, abs(optimal_value)):
+        return Estimate(float("nan"), float("nan"))
+    return Estimate(
+        float((optimal_value - value) / scale), float(abs(value - uniform_value) / scale**2 * optimal_stderr)
+    )
+
+
+def prior_criterion(
+    mdp: TabularMDP, mean_reward: Any, draws: Any, *, cost: Any = None, budget: float | None = None
+) -> PriorCriterion:
+    """The normalisation of the prior criterion in ``M'``: ``E[r]`` (give it exact, e.g.
+    :func:`~centroid_gym.feasible.feasible_reward_mean`) and the expected optimal value
+    estimated from ``draws: (n, S, A)`` of the same prior (``n >= 2``), planned in
+    ``mdp`` under the constraint (:func:`optimal_values`). The estimate is
+    the mean of the optimal values with the control variate ``J(pi_m; r_i)``, ``pi_m`` the
+    plan on ``E[r]``, whose mean ``J(pi_m; E[r])`` is exact (:func:`control_variate_mean`):
+    a potential shaping of the reward moves both alike, so the spread shrinks, down to
+    0 when ``M'`` has the dynamics and discount of ``M``."""
+    mdp = check_mdp(mdp)
+    r_mean = _live(mdp, check_reward(mean_reward, mdp.n_states, mdp.n_actions, name="mean_reward"))
+    R = as_float_array(draws, name="draws")
+    if R.ndim != 3 or R.shape[0] < 2:
+        raise ValueError(f"draws must have shape (n, S, A) with n >= 2, got shape {R.shape}")
+    R = _live(mdp, R)
+    best = optimal_values(mdp, R, cost=cost, budget=budget)
+    # Control variate: the plan on the mean has an exact expected value, and its per-draw
+    # regret varies far less than the optimal value (a shaping moves both alike).
+    ref = plan(mdp, r_mean, cost=cost, budget=budget)
+    d_ref = occupancy(mdp, ref) / (1.0 - mdp.gamma)
+    mean, se = control_variate_mean(
+        best, np.tensordot(R, d_ref, axes=([1, 2], [0, 1])), float((r_mean * d_ref).sum())
+    )
+    return PriorCriterion(
+        mean_reward=r_mean,
+        optimal_value=mean,
+        optimal_stderr=se,
+        uniform_value=policy_value(mdp, _uniform(mdp), r_mean),
+        n_draws=int(best.size),
+    )
+
+
+def prior_suboptimality(mdp: TabularMDP, policy: Any, criterion: PriorCriterion) -> Estimate:
+    """The expected regret of ``policy`` under the prior, on the normalised scale:
+    ``(E_r[max J(r)] - E_r[J(pi; r)]) / (E_r[max J(r)] - E_r[J(unif; r)])``.
+
+    ``E_r[J(pi; r)] = J(pi; E[r])`` is exact (values are linear in the reward), so two
+    policies' difference carries no sampling noise and the ranking is exact: the policy
+    that plans on ``E[r]`` (the centroid's, ``prop: avg case rewritten``) is the best, and
+    no policy scores 0 unless one policy is optimal for every reward. The standard error
+    comes from the estimate of the normalisation only (:func:`normalized_regret`).
+    """
+    if not isinstance(criterion, PriorCriterion):
+        raise TypeError(f"criterion must be a PriorCriterion (prior_criterion), got {describe(criterion)}")
+    c = criterion
+    return normalized_regret(
+        policy_value(mdp, policy, c.mean_reward), c.uniform_value, c.optimal_value, c.optimal_stderr
+    )

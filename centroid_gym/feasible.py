@@ -48,7 +48,10 @@ from centroid_gym.behavior import MODELS
 from centroid_gym.mdp import TabularMDP, check_mdp
 from centroid_gym.planning import policy_transitions, support
 
-__all__ = ["default_bounds", "sample_feasible_rewards", "sample_hypercube_rewards"]
+__all__ = ["default_bounds", "feasible_reward_mean", "sample_feasible_rewards", "sample_hypercube_rewards"]
+
+#: Quasi-random points for the one expectation with no closed form (MCE off the support).
+MCE_OUTSIDE_POINTS = 2**16
 
 #: Above this many states, ``log|det W_{p,pi}|`` comes from a sparse LU factorisation.
 DENSE_DET_MAX_STATES = 3000
@@ -228,6 +231,104 @@ def sample_feasible_rewards(
     if term.any():
         r[:, term] = 0.0
     return r
+
+
+def _mce_outside_mean(n_actions: int, bound: float, temperature: float) -> float:
+    """``E[A(s, a)]`` on a state outside the support for MCE: the log-sum-exp normalised
+    OPT-like advantage (the same for every action, by symmetry). One action is 0, the
+    other ``A - 1`` are ``-bound U`` with ``U ~ U[0, 1]``, so the mean is
+    ``-bound (A - 1) / (2 A) - lambda E[log(1 + sum_i exp(-bound U_i / lambda))]``; the
+    second expectation has no closed form and is computed by an unscrambled Sobol rule
+    on ``MCE_OUTSIDE_POINTS`` points (deterministic; its error is far below 1e-4 of
+    ``bound`` for smooth integrands like this one)."""
+    from scipy.stats import qmc
+
+    k = n_actions - 1
+    if k == 0:
+        return 0.0
+    u = qmc.Sobol(d=k, scramble=False).random(MCE_OUTSIDE_POINTS)
+    u = (u + 0.5 / MCE_OUTSIDE_POINTS) % 1.0  # midpoints: avoids the corner u = 0
+    lse = np.log1p(np.exp(-bound * u / temperature).sum(axis=1)).mean()
+    return float(-bound * k / (2.0 * n_actions) - temperature * lse)
+
+
+def feasible_reward_mean(
+    mdp: TabularMDP,
+    expert_policy: Any,
+    *,
+    model: str,
+    temperature: float = 1.0,
+    value_bound: float | None = None,
+    advantage_bound: float | None = None,
+    support_mask: Any = None,
+) -> np.ndarray:
+    """``E[r]: (S, A)``, the exact mean of :func:`sample_feasible_rewards` (same options).
+
+    By linearity of values in the reward, a policy's expected value under the prior in
+    any MDP ``M'`` is its value under this mean: ``E_r[J_M'(pi; r)] = J_M'(pi; E[r])``
+    (the objective of eq. ``avg case``, rewritten in ``prop: avg case rewritten``). The
+    value term ``V - gamma P V`` has mean 0 (``V`` is symmetric about 0), so the mean is
+    that of the advantage:
+
+    * OPT: ``0`` on the expert's actions, ``-C2 / 2`` on the others of the support, and
+      ``-C2 (A - 1) / (2 A)`` on every action outside it: exactly ``C2 / 2`` times the
+      library's OPT centroid (:func:`~centroid_gym.exact_centroid`, the printed form
+      minus 1).
+    * MCE: ``lambda log pi_E`` on the support; BIRL: ``beta log(pi_E / max pi_E)``: ``lambda``
+      (``beta``) times the centroid there.
+    * MCE and BIRL outside the support (the library's choice of prior there, see the module
+      docstring): the same constant on every action, ``-C2 (A - 1) / (2 A)`` for BIRL and
+      the log-sum-exp normalised mean for MCE (a quasi-Monte Carlo integral). The
+      centroid's ``log pi_min`` there is another constant, so with a partial support the
+      MCE and BIRL centroids are not exactly this mean's rescaling.
+
+    Terminal states get 0. Raises as :func:`sample_feasible_rewards` does.
+    """
+    model = check_choice(model, MODELS, name="model")
+    check_mdp(mdp)
+    S, A, gamma = mdp.n_states, mdp.n_actions, mdp.gamma
+    pi = check_policy(expert_policy, S, A, name="expert_policy")
+    lam = check_positive(temperature, name="temperature")
+    c2_default = default_bounds(model, gamma=gamma, n_actions=A, temperature=lam)[1]
+    if value_bound is not None:
+        check_positive(value_bound, name="value_bound")  # the value term has mean 0 whatever C1
+    if support_mask is None:
+        on = support(mdp, pi)
+    else:
+        on = np.asarray(support_mask)
+        if on.shape != (S,) or on.dtype != np.bool_:
+            raise ValueError(f"support_mask must be a bool array of shape ({S},), got {describe(on)}")
+    fixed, needed = np.zeros((S, A)), 0.0
+    if model != "opt":
+        zero = on[:, None] & (pi <= 0.0)
+        if zero.any():
+            s, a = np.argwhere(zero)[0]
+            raise ValueError(
+                f"expert_policy must be positive on every action of the support for model={model!r} "
+                f"(its feasible set needs log pi), but pi({a} | {s}) = 0; clip it at a pi_min > 0"
+            )
+        with np.errstate(divide="ignore"):
+            log_pi = np.log(np.where(on[:, None], pi, 1.0))
+        fixed = lam * (log_pi if model == "mce" else log_pi - log_pi.max(axis=1, keepdims=True))
+        needed = float(np.abs(fixed).max())
+    if advantage_bound is None:
+        c2 = max(c2_default, needed)
+    else:
+        c2 = check_positive(advantage_bound, name="advantage_bound")
+        if needed > c2:
+            raise ValueError(
+                f"advantage_bound={c2:g} is below the expert's largest |advantage| {needed:.6g} "
+                f"({model.upper()} with temperature {lam:g}): the prior gives its feasible set no mass"
+            )
+    if model == "opt":
+        mean = np.where(on[:, None] & (pi > 0.0), 0.0, -c2 / 2.0)
+    else:
+        mean = fixed.copy()
+    if (~on).any():
+        outside = -c2 * (A - 1) / (2.0 * A) if model != "mce" else _mce_outside_mean(A, c2, lam)
+        mean[~on] = outside
+    mean[mdp.terminal] = 0.0
+    return mean
 
 
 def sample_hypercube_rewards(mdp: TabularMDP, *, n: int, rng: np.random.Generator) -> np.ndarray:

@@ -27,8 +27,10 @@ def test_demo_writes_table_and_figure(tmp_path, capsys):
         subopt = float(by_method[(g, "centroid-opt")][4])
         assert 0.0 <= subopt <= 2.0
         assert float(by_method[(g, "oracle")][4]) == 0.0
-        # The exact centroid is optimal for the criterion it minimises.
-        assert abs(float(by_method[(g, "centroid-exact")][5].split("±")[0])) < 0.05
+        # The exact centroid is the best for the criterion it minimises (expected regret
+        # under the paper's prior: exact values, so no method can beat it even by noise).
+        prior = {m: float(r[5].split()[0]) for (g2, m), r in by_method.items() if g2 == g}
+        assert prior["centroid-exact"] == min(prior.values())
     assert "centroid-opt" in out
 
 

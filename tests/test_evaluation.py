@@ -172,24 +172,34 @@ def test_summarize_and_markdown_table():
 
     def run(seed: int, subopt: float, hyper: float) -> ScenarioRun:
         res = [
-            MethodResult(m, 0.7, seed, subopt + k, 0.5, 0.01, hyper, 1.0 + seed, 0.0, 0.1, np.zeros((1, 1)))
+            MethodResult(
+                m, 0.7, seed, subopt + k, 2.0, 1.0, 0.5, 0.01, hyper, 1.0 + seed, 0.0, 0.1, np.zeros((1, 1))
+            )
             for k, m in enumerate(["a", "b"])
         ]
         return ScenarioRun(sc, seed, None, np.zeros((1, 1)), {}, tuple(res))
 
     rows = summarize([run(0, 0.2, float("nan")), run(1, 0.4, float("nan"))])
-    assert [(r["method"], r["seeds"]) for r in rows] == [("a", 2), ("b", 2)]
+    assert [(r["method"], r["seeds"], r["n_episodes"]) for r in rows] == [("a", 2, 5), ("b", 2, 5)]
     assert rows[0]["suboptimality"] == pytest.approx(0.3)
-    assert rows[0]["suboptimality_std"] == pytest.approx(0.1)
+    # Standard error over seeds: std (ddof 1) / sqrt(seeds) = 0.1414 / 1.414.
+    assert rows[0]["suboptimality_se"] == pytest.approx(0.1)
     assert rows[1]["suboptimality"] == pytest.approx(1.3)
-    assert rows[0]["occupancy_l1"] == pytest.approx(1.5) and rows[0]["expected_suboptimality_std"] == 0.0
+    assert rows[0]["occupancy_l1"] == pytest.approx(1.5) and rows[0]["expected_suboptimality_se"] == 0.0
+    assert rows[0]["expected_suboptimality_draws"] == pytest.approx(0.01)
     assert np.isnan(rows[0]["hypercube_suboptimality"])
     table = markdown_table(rows)
     lines = table.splitlines()
-    # The hypercube column, measured by no row, is left out; the std shows when non-zero.
+    # The hypercube column, measured by no row, is left out; the error shows when non-zero,
+    # and the prior criterion carries the error of its normalisation in brackets.
     assert "hypercube" not in lines[0] and len(lines) == 4
-    assert lines[2].split("|")[1:5] == [" opt-reversed ", " 0.7 ", " a ", " 0.300 ± 0.100 "]
-    assert " 0.500 " in lines[2].split("|")
+    assert lines[2].split("|")[1:6] == [
+        " opt-reversed ",
+        " 0.7 ",
+        " a ",
+        " 0.300 ± 0.100 ",
+        " 0.500 [0.010] ",
+    ]
 
 
 def test_scenario_scores_end_to_end():
@@ -210,12 +220,18 @@ def test_scenario_scores_end_to_end():
         n_episodes=30,
         horizon=10,
     )
-    methods = ["centroid-birl", "centroid-exact", "bc", "oracle"]
+    methods = ["centroid-birl", "centroid-exact", "mimic", "bc", "best-case", "oracle"]
     run = run_scenario(sc, seed=3, methods=methods, n_feasible=400)
     by = {r.method: r for r in run.results}
     assert by["oracle"].suboptimality == pytest.approx(0.0, abs=1e-9)
+    # The exact centroid is the best for the criterion it minimises, exactly: its expected
+    # value is the largest (no sampling in it) and so its normalised regret the smallest.
     exact = by["centroid-exact"]
-    assert abs(exact.expected_suboptimality) <= 3 * exact.expected_stderr + 1e-9
+    for r in run.results:
+        assert exact.prior_value >= r.prior_value - 1e-9
+        assert exact.expected_suboptimality <= r.expected_suboptimality + 1e-9
+        assert r.prior_uniform == exact.prior_uniform
+    assert 0.0 <= exact.expected_suboptimality < 1.0 and exact.expected_stderr > 0
     assert all(r.violation == 0.0 and r.seconds >= 0 for r in run.results)
     again = run_scenario(sc, seed=3, methods=methods, n_feasible=400)
     for a, b in zip(run.results, again.results, strict=True):
