@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from centroid_gym._io import atomic_open
-from centroid_gym.plotting import plot_bars, plot_curves
+from centroid_gym.plotting import plot_curves
 from centroid_gym.scenarios import (
     SCENARIOS,
     SLIP_SCENARIOS,
@@ -63,7 +63,9 @@ QUICK = (
 #: (after a burn-in of half as many). Taxi (500 states, 6 actions) gets smaller ones.
 BASELINE_BUDGET = {"maxent_iter": 300, "policy_walk_samples": 2000}
 QUICK_BUDGET = {"maxent_iter": 100, "policy_walk_samples": 500}
-SLOW_BASELINES = {"taxi": {"maxent_iter": 30, "policy_walk_samples": 300}}
+SLOW_BASELINES = {"taxi": {"maxent_iter": 30, "policy_walk_samples": 100}}
+#: Taxi's OPT draws need one 500x500 determinant per draw (the prior's k_pi): fewer of them.
+SLOW_DRAWS = {"taxi": {"n_draws": 500, "max_draws": 500}}
 #: Draws of the expected optimal value: at least MIN, more (blocks of 500) until its
 #: standard error is 0.2% of the criterion's scale, at most MAX.
 DRAWS = {"n_draws": 1000, "max_draws": 10_000, "rel_stderr": 0.002}
@@ -77,8 +79,11 @@ MAXENT_TOL, POLICY_WALK_TOL = 0.01, 0.05
 SUMMARY = ("centroid", "centroid-exact", "mimic", "bc", "best-case", "maxent", "policy-walk")
 #: Methods drawn in the policy panels.
 PANELS = {
-    "authors-opt": ("centroid-exact", "mimic", "bc", "best-case"),
-    "authors-birl": ("centroid-exact", "mimic", "bc", "best-case"),
+    "authors-opt": ("centroid", "centroid-exact", "mimic", "bc", "best-case"),
+    "authors-birl": ("centroid", "centroid-exact", "mimic", "bc", "best-case"),
+    "start-shift-mce": ("mimic", "centroid", "centroid-exact"),
+    "start-shift-birl": ("mimic", "centroid", "centroid-exact"),
+    "mce-reversed": ("mimic", "centroid", "centroid-exact"),
 }
 DEFAULT_PANELS = ("mimic", "centroid")
 
@@ -89,7 +94,10 @@ def make_jobs(names: Sequence[str], seeds: Sequence[int], *, quick: bool) -> lis
     jobs: list[dict[str, Any]] = []
     for name in names:
         for g in SCENARIOS[name].target_gammas:
-            jobs.append({"kind": "reference", "scenario": name, "target_gamma": g, "seed": 0, **draws})
+            extra = {} if quick else SLOW_DRAWS.get(name, {})
+            jobs.append(
+                {"kind": "reference", "scenario": name, "target_gamma": g, "seed": 0, **draws, **extra}
+            )
     for name in names:
         budget = (QUICK_BUDGET if quick else BASELINE_BUDGET) | SLOW_BASELINES.get(name, {})
         for seed in seeds:
@@ -132,7 +140,7 @@ def _convergence(results: list[dict]) -> dict[str, dict[str, float]]:
     return conv
 
 
-def summary_text(results: list[dict], *, figures: str) -> str:
+def summary_text(results: list[dict], *, figures: str, budget: dict[str, int] = BASELINE_BUDGET) -> str:
     """The summary table and the prose "where the centroid wins and loses", from the numbers.
     ``figures``: the relative path prefix of the figures (for links)."""
     rows = summarize(apply_references(results))
@@ -146,7 +154,7 @@ def summary_text(results: list[dict], *, figures: str) -> str:
         + " | E regret (prior): centroid-exact / best other |",
         "|" + "---|" * (len(SUMMARY) + 4),
     ]
-    wins, losses, ties, exact_best, estimation = [], [], [], 0, []
+    wins, losses, ties, exact_best, estimation, breakers = [], [], [], 0, [], []
     n_groups = 0
     for name in scen:
         sc = SCENARIOS[name]
@@ -164,27 +172,36 @@ def summary_text(results: list[dict], *, figures: str) -> str:
                     subs[m] = row
             # Prior criterion: the exact centroid against the best other method.
             ex = idx.get((name, g, "centroid-exact"))
+            # Only policies that meet the constraint compete (the criterion is over them).
             others = [
                 r
                 for (n2, g2, m), r in idx.items()
                 if n2 == name
                 and g2 == g
-                and m not in ("centroid-exact", "oracle")
+                and m != "oracle"
                 and not m.startswith("centroid")
+                and r["violation"] <= 1e-9
             ]
             prior = "n/a"
             if ex is not None and others and np.isfinite(ex["expected_suboptimality"]):
                 best_other = min(others, key=lambda r: r["expected_suboptimality"])
                 prior = (
                     f"{ex['expected_suboptimality']:.3f} / {best_other['expected_suboptimality']:.3f} "
-                    f"({best_other['method']})"
+                    f"({best_other['method']}) [{ex['expected_suboptimality_draws']:.3f}]"
                 )
                 if ex["expected_suboptimality"] <= best_other["expected_suboptimality"] + 1e-12:
                     exact_best += 1
             lines.append(f"| {name} | {g:g} | {sc.n_episodes} | " + " | ".join(cells) + f" | {prior} |")
             # Wins and losses by the true reward: the estimated centroid against the best
             # baseline (every method but the centroids and the oracle), within 2 standard errors.
-            base = {m: r for m, r in subs.items() if m not in ("centroid", "centroid-exact")}
+            base = {
+                m: r
+                for m, r in subs.items()
+                if m not in ("centroid", "centroid-exact") and r["violation"] <= 1e-9
+            }
+            broke = [m for m, r in subs.items() if r["violation"] > 1e-9]
+            if broke:
+                breakers.append(f"`{name}` ({G} {g:g}): {', '.join(broke)}")
             if own is not None and base:
                 bm, br = min(base.items(), key=lambda kv: kv[1]["suboptimality"])
                 diff = own["suboptimality"] - br["suboptimality"]
@@ -208,13 +225,16 @@ def summary_text(results: list[dict], *, figures: str) -> str:
         "standard deviation of the seeds over the square root of their number). *centroid* is the "
         "centroid of the scenario's own model estimated from the N demonstrations, *centroid-exact* "
         "the closed form for the known expert. The last column is the criterion the centroid "
-        "minimises: the expected regret under the paper's prior over the feasible set (exact up "
-        "to the normalisation; see the full table for its standard errors).",
+        "minimises: the expected regret under the paper's prior over the feasible set, for the exact "
+        "centroid and the best other method (each policy's expected value is exact; the bracket is "
+        "the standard error that the sampled normalisation adds, the same for both, so it never "
+        "changes their order).",
         "",
         *lines,
         "",
-        "Where the centroid wins and loses (generated from the table above; a difference within "
-        "two standard errors counts as a tie):",
+        "Where the centroid wins and loses (generated from the table above; the estimated centroid "
+        "against the best baseline that meets the constraint, a difference within two standard errors "
+        "plus 0.005 counting as a tie):",
         "",
         f"- **By its own criterion** (expected regret under the paper's prior), the exact centroid is "
         f"the best method in {exact_best} of {n_groups} scenario rows, as the theory says: each "
@@ -223,6 +243,13 @@ def summary_text(results: list[dict], *, figures: str) -> str:
         f"- **Ties** ({len(ties)} rows): " + ("; ".join(ties) or "none") + ".",
         f"- **Losses** ({len(losses)} rows): " + ("; ".join(losses) or "none") + ".",
     ]
+    if breakers:
+        text.append(
+            "- **Left out of the comparisons because they break the hard constraint** (a negative "
+            "suboptimality there means a reward the constrained oracle may not take): "
+            + "; ".join(breakers)
+            + "."
+        )
     if estimation:
         text.append(
             "- **Due to estimation, not to the method** (the estimated centroid more than 0.05 behind "
@@ -241,17 +268,24 @@ def summary_text(results: list[dict], *, figures: str) -> str:
             "slips the more often that path falls. Past the point where the curve crosses 1 it is "
             "worse than random: a property of the method (it trusts the demonstrated states), not a bug."
         )
+    me_dec = sorted(n for n, c in conv.items() if c.get("maxent_policy_change", 0) > 0.01)
+    pw_dec = sorted(n for n, c in conv.items() if c.get("policy_walk_policy_change", 0) > 0.01)
     text.append(
-        f"- **Budgets of the slow baselines**: MaxEnt changed its reward by more than {MAXENT_TOL:g} "
-        f"(relative) over the last half of its steps in {len(me_bad)} of {len(conv)} scenarios"
-        + (f" ({', '.join(me_bad)})" if me_bad else "")
-        + f"; PolicyWalk's posterior mean moved by more than {POLICY_WALK_TOL:g} between a chain of half "
-        f"the samples and the full one in {len(pw_bad)} of {len(conv)} scenarios: "
+        f"- **Budgets of the slow baselines** (MaxEnt {budget['maxent_iter']} gradient steps, "
+        f"PolicyWalk {budget['policy_walk_samples']} samples; see the convergence table of "
+        f"the full results): MaxEnt's reward still changed by more than {MAXENT_TOL:g} (relative) over "
+        f"the last half of its steps in {len(me_bad)} of {len(conv)} scenarios, and PolicyWalk's "
+        f"posterior mean moved by more than {POLICY_WALK_TOL:g} between chains of half and full length "
+        f"in {len(pw_bad)} of {len(conv)}: "
         + (
-            "these did **not converge**, and their rows are what their budgets give."
-            if pw_bad or me_bad
-            else "all converged."
+            "they did **not converge**, and their rows are what these budgets give. "
+            if me_bad or pw_bad
+            else "all converged. "
         )
+        + f"What they do in M' changed over the last half of the budget (total variation of the "
+        f"occupancies above 0.01) in {len(me_dec)} scenarios for MaxEnt"
+        + (f" ({', '.join(me_dec)})" if me_dec else "")
+        + f" and {len(pw_dec)} for PolicyWalk."
     )
     text += [
         "",
@@ -337,14 +371,24 @@ def report(results: list[dict], names: Sequence[str], *, quick: bool, seconds: f
         "",
         "## Convergence of the slow baselines",
         "",
-        f"MaxEnt: the largest change of its reward over the last half of the steps, relative to the "
-        f"reward's largest entry, and the final occupancy gap `||d_E - d_pi||_1`; PolicyWalk: the "
-        "largest change of the posterior mean between a chain of half the samples and the full one "
-        "(the prior box has width 2), and the smallest median effective sample size. Worst over "
-        f"seeds; converged means change <= {MAXENT_TOL:g} (MaxEnt) and <= {POLICY_WALK_TOL:g} (PolicyWalk).",
+        "How it was checked (worst over seeds). MaxEnt ran its budget in two halves, the second "
+        "warm-started at the first's reward (the same as one run): *reward change* is the largest "
+        "change of the reward over the last half of the steps, relative to its largest entry; "
+        "*gap* is the final occupancy gap `||d_E - d_pi||_1` in M (its objective; 0 at the "
+        "optimum). PolicyWalk ran a second chain with half the samples: *mean change* is the "
+        "largest change of the posterior mean between the two (the prior box has width 2), and "
+        "the median effective sample size of the full chain is shown. For both, *decision change* "
+        "is the total-variation distance between the occupancies in M' of the plans on the "
+        "half-budget and the full-budget reward: 0 means the last half of the budget did not "
+        f"change what the method does in M'. Converged: reward change <= {MAXENT_TOL:g} (MaxEnt), "
+        f"mean change <= {POLICY_WALK_TOL:g} (PolicyWalk). MaxEnt's reward cannot converge on "
+        "demonstrations that leave pairs unvisited: its likelihood then has no finite maximiser "
+        "(the reward of an unvisited pair drifts to minus infinity), so the decision change is "
+        "the figure that tells whether its rows are stable.",
         "",
-        "| scenario | MaxEnt change | MaxEnt gap | converged | PolicyWalk change | median ESS | converged |",
-        "|---|---|---|---|---|---|---|",
+        "| scenario | MaxEnt reward change | gap | decision change | converged | "
+        "PolicyWalk mean change | median ESS | decision change | converged |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name in names:
         c = conv.get(name, {})
@@ -352,8 +396,9 @@ def report(results: list[dict], names: Sequence[str], *, quick: bool, seconds: f
             continue
         lines.append(
             f"| {name} | {c['maxent_change']:.3f} | {c['maxent_gap']:.4f} | "
+            f"{c.get('maxent_policy_change', float('nan')):.3f} | "
             f"{'yes' if c['maxent_change'] <= MAXENT_TOL else 'no'} | {c['policy_walk_change']:.3f} | "
-            f"{c['policy_walk_ess_median']:.1f} | "
+            f"{c['policy_walk_ess_median']:.1f} | {c.get('policy_walk_policy_change', float('nan')):.3f} | "
             f"{'yes' if c['policy_walk_change'] <= POLICY_WALK_TOL else 'no'} |"
         )
     lines += ["", "## Every row", "", table]
@@ -367,17 +412,18 @@ def report(results: list[dict], names: Sequence[str], *, quick: bool, seconds: f
     ]
     with atomic_open(out / f"transfer{sfx}.json", "w") as fh:
         json.dump(stripped, fh, indent=1)
-    summary = summary_text(results, figures="")
+    summary = summary_text(results, figures="", budget=budget)
     with atomic_open(out / f"transfer_summary{sfx}.md", "w") as fh:
         fh.write("# Transfer benchmark: where the centroid wins and loses\n\n" + summary)
 
-    # Bar charts of the main scenarios.
+    # Scenario x method tables of the main scenarios, as heatmaps.
     for key, fname, label in (
         ("suboptimality", "transfer_suboptimality", "normalised suboptimality (true reward)"),
         ("expected_suboptimality", "transfer_expected", "E regret (paper prior)"),
     ):
         values: dict[str, dict[str, float]] = {}
         errors: dict[str, dict[str, float]] = {}
+        broken: set[tuple[str, str]] = set()
         for r in rows:
             own = f"centroid-{SCENARIOS[r['scenario']].model}"
             estimated = r["method"] in ("centroid-opt", "centroid-mce", "centroid-birl")
@@ -388,16 +434,18 @@ def report(results: list[dict], names: Sequence[str], *, quick: bool, seconds: f
             ):
                 continue
             m = "centroid" if r["method"] == own else r["method"]
-            group = "{} g'={:g}".format(r["scenario"], r["gamma'"])
-            values.setdefault(group, {})[m] = float(np.clip(r[key], -0.5, 2.5))
+            group = "{} ({} {:g})".format(r["scenario"], G, r["gamma'"])
+            values.setdefault(group, {})[m] = float(r[key])
             errors.setdefault(group, {})[m] = r[key + "_se"]
+            if r["violation"] > 1e-9:
+                broken.add((group, m))
         if values:
-            plot_bars(
+            plot_table_heatmap(
                 values,
-                errors=errors,
-                ylabel=label,
-                title=f"{label}: 0 = best, 1 = uniform",
+                errors,
+                title=f"{label}: 0 = best, 1 = uniform (mean ± s.e. over seeds)",
                 path=out / f"{fname}{sfx}.png",
+                broken=broken,
             )
 
     # The slip sweep: one line per method, x = probability of a sideways move.
@@ -431,6 +479,47 @@ def report(results: list[dict], names: Sequence[str], *, quick: bool, seconds: f
     return table
 
 
+def plot_table_heatmap(
+    values: dict[str, dict[str, float]],
+    errors: dict[str, dict[str, float]],
+    *,
+    title: str,
+    path: Path,
+    broken: set[tuple[str, str]] = frozenset(),
+) -> None:
+    """A scenario x method table drawn as a heatmap with the numbers written in (green = 0,
+    the oracle; red = 1.5 and above, worse than random). Many groups read far better this
+    way than as a bar chart. Cells in ``broken`` (group, method), policies that break the
+    constraint, are greyed and say so."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Rectangle
+
+    groups = list(values)
+    methods = list(dict.fromkeys(m for g in groups for m in values[g]))
+    grid = np.array([[values[g].get(m, np.nan) for m in methods] for g in groups])
+    fig = Figure(figsize=(1.25 * len(methods) + 3.2, 0.36 * len(groups) + 1.4))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    im = ax.imshow(np.clip(grid, 0.0, 1.5), cmap="RdYlGn_r", vmin=0.0, vmax=1.5, aspect="auto")
+    for i, g in enumerate(groups):
+        for j, m in enumerate(methods):
+            v = grid[i, j]
+            if np.isfinite(v):
+                e = errors[g].get(m, 0.0)
+                label = f"{v:.2f}" + (f"±{e:.2f}" if e >= 0.005 else "")
+                if (g, m) in broken:
+                    ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, color="0.75"))
+                    label += " breaks c."
+                ax.text(j, i, label, ha="center", va="center", fontsize=7)
+    ax.set_xticks(range(len(methods)), methods, fontsize=8, rotation=20, ha="right")
+    ax.set_yticks(range(len(groups)), groups, fontsize=8)
+    ax.set_title(title, fontsize=9)
+    fig.colorbar(im, ax=ax, fraction=0.03, pad=0.02)
+    with atomic_open(path, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=110, bbox_inches="tight")
+
+
 def replace_block(path: Path, block: str) -> bool:
     """Replace the text between the transfer-summary markers of ``path``; False if it has none."""
     if not path.is_file():
@@ -451,6 +540,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, default=None, help="number of seeds (default 5, quick 2)")
     parser.add_argument("--scenarios", nargs="+", choices=list(SCENARIOS), default=None)
     parser.add_argument("--out", default=str(RESULTS), help="results folder")
+    parser.add_argument("--save-jobs", default=None, help="also write the job results (with policies) here")
+    parser.add_argument(
+        "--from-jobs", default=None, help="aggregate the job results of an earlier --save-jobs (no runs)"
+    )
     args = parser.parse_args(argv)
     names = list(args.scenarios or (QUICK if args.quick else SCENARIOS))
     seeds = list(range(args.seeds or (2 if args.quick else 5)))
@@ -459,8 +552,18 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    results = run_jobs(run_job, make_jobs(names, seeds, quick=args.quick))
-    table = report(results, names, quick=args.quick, seconds=time.perf_counter() - t0, out=out)
+    if args.from_jobs:
+        with open(args.from_jobs) as fh:
+            saved = json.load(fh)
+        results, seconds = saved["results"], saved["seconds"]
+        names = list(dict.fromkeys(r["scenario"] for r in results))
+    else:
+        results = run_jobs(run_job, make_jobs(names, seeds, quick=args.quick))
+        seconds = time.perf_counter() - t0
+        if args.save_jobs:
+            with atomic_open(Path(args.save_jobs), "w") as fh:
+                json.dump({"results": results, "seconds": seconds}, fh)
+    table = report(results, names, quick=args.quick, seconds=seconds, out=out)
     print(table)
     if not args.quick and out.resolve() == RESULTS.resolve():
         for path, prefix in (

@@ -5,12 +5,17 @@ model of behaviour and its temperature, ``N`` trajectories of horizon ``H``, and
 environment: its dynamics shift, start, discount(s), cost and budget. :data:`SCENARIOS`
 holds the built-in ones (the paper's figures ``fig: experiments OPT`` and ``fig:
 experiments BIRL``, appendix ``apx: compare with MCE``, appendix H.3 ``apx: exps more
-difference`` (start outside the support, forbidden wall), and FrozenLake, CliffWalking, Taxi
-and MiniGrid pairs).
+difference`` (start outside the support, forbidden wall), pure start shifts and pure
+discount shifts, the authors' released setup (forbidden column, same dynamics), a
+CliffWalking slip sweep (:data:`SLIP_SWEEP`), and FrozenLake, CliffWalking, Taxi and
+MiniGrid pairs).
 
 :func:`run_scenario` runs one seed of one scenario end to end: make the expert from the
 true reward, record its demonstrations, estimate the centroids, run every method on the
-target MDP, and score each with the metrics of :mod:`centroid_gym.evaluation`.
+target MDP, and score each with the metrics of :mod:`centroid_gym.evaluation`, the prior
+criterion exactly up to the expected optimal value of :func:`prior_reference`.
+:func:`run_job` wraps both as JSON-in, JSON-out jobs for the benchmark (and any parallel
+runner); :func:`apply_references` and :func:`summarize` aggregate their results.
 """
 
 from __future__ import annotations
@@ -546,6 +551,7 @@ def _maxent_reward(ctx: _Context) -> np.ndarray:
             first = maxent_irl(ctx.source.mdp, ctx.demos, n_iter=half)
             second = maxent_irl(ctx.source.mdp, ctx.demos, n_iter=ctx.maxent_iter - half, init=first.reward)
         ctx.maxent_reward = second.reward
+        ctx.maxent_half = first.reward
         ctx.maxent_seconds = time.perf_counter() - t0
         scale = max(1e-12, float(np.abs(second.reward).max()))
         ctx.diagnostics["maxent_change"] = float(np.abs(second.reward - first.reward).max()) / scale
@@ -554,8 +560,21 @@ def _maxent_reward(ctx: _Context) -> np.ndarray:
     return ctx.maxent_reward
 
 
+def _decision_change(
+    ctx: _Context, key: str, target: TabularMDP, policy: np.ndarray, half: Any, cost: Any, budget: Any
+) -> None:
+    """Record the total-variation distance between the occupancies in ``M'`` of the plan on
+    the final reward and the plan on the half-budget one (worst over targets): 0 when the
+    last half of the budget did not change what the method does in ``M'``."""
+    other = plan(target, half, cost=cost, budget=budget)
+    tv = 0.5 * float(np.abs(occupancy(target, policy) - occupancy(target, other)).sum())
+    ctx.diagnostics[key] = max(ctx.diagnostics.get(key, 0.0), tv)
+
+
 def _maxent(ctx: _Context, target: TabularMDP, cost: Any, budget: Any) -> np.ndarray:
-    return plan(target, _maxent_reward(ctx), cost=cost, budget=budget)
+    pi = plan(target, _maxent_reward(ctx), cost=cost, budget=budget)
+    _decision_change(ctx, "maxent_policy_change", target, pi, ctx.maxent_half, cost, budget)
+    return pi
 
 
 def _posterior_mean(ctx: _Context) -> np.ndarray:
@@ -589,13 +608,17 @@ def _posterior_mean(ctx: _Context) -> np.ndarray:
                 rng=np.random.default_rng([ctx.seed, 3]),
             )
             ctx.diagnostics["policy_walk_change"] = float(np.abs(half.reward - res.reward).max())
+            ctx.policy_walk_half = half.reward
         ctx.diagnostics["policy_walk_ess_median"] = float(np.median(res.ess))
         ctx.diagnostics["policy_walk_acceptance"] = res.acceptance_rate
     return ctx.posterior_mean
 
 
 def _policy_walk(ctx: _Context, target: TabularMDP, cost: Any, budget: Any) -> np.ndarray:
-    return plan(target, _posterior_mean(ctx), cost=cost, budget=budget)
+    pi = plan(target, _posterior_mean(ctx), cost=cost, budget=budget)
+    if ctx.policy_walk_half is not None:
+        _decision_change(ctx, "policy_walk_policy_change", target, pi, ctx.policy_walk_half, cost, budget)
+    return pi
 
 
 def _oracle(ctx: _Context, target: TabularMDP, cost: Any, budget: Any) -> np.ndarray:
@@ -633,6 +656,8 @@ class _Context:
     posterior_mean: np.ndarray | None = None
     chain_seconds: float = 0.0
     maxent_reward: np.ndarray | None = None
+    maxent_half: np.ndarray | None = None
+    policy_walk_half: np.ndarray | None = None
     maxent_seconds: float = 0.0
     diagnostics: dict[str, float] = field(default_factory=dict)
 
@@ -1077,7 +1102,7 @@ def plot_run(
     if sc.grid is None:
         raise ValueError(f"scenario {sc.name!r} has no grid layout to draw (its states are not cells)")
     expert = expert_panel_inputs(run)
-    panels = [PolicyPanel(run.expert, f"expert in M (gamma={sc.gamma:g}) on its support", **expert)]
+    panels = [PolicyPanel(run.expert, f"expert in M (gamma={sc.gamma:g})", **expert)]
     wanted = [f"centroid-{sc.model}" if m == "centroid" else m for m in methods]
     for g, target in run.targets.items():
         forbidden = target.cost.max(axis=1) > 0 if sc.budget is not None else None
