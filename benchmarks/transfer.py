@@ -118,10 +118,15 @@ def run_jobs(fn: Callable[[dict[str, Any]], dict[str, Any]], jobs: Sequence[dict
 
 
 # -- aggregation: a function of the job results alone ------------------------------------------
+def _num(x: float, digits: int = 2) -> str:
+    """``x`` rounded, with no "-0.00" for a value that rounds to zero."""
+    return f"{x:.{digits}f}".replace("-0." + "0" * digits, "0." + "0" * digits)
+
+
 def _cell(row: dict[str, Any] | None, key: str = "suboptimality") -> str:
     if row is None or not np.isfinite(row[key]):
         return "n/a"
-    return f"{row[key]:.2f} ± {row[key + '_se']:.2f}"
+    return f"{_num(row[key])} ± {row[key + '_se']:.2f}"
 
 
 def _index(rows: list[dict[str, Any]]) -> dict[tuple[str, float, str], dict[str, Any]]:
@@ -186,7 +191,8 @@ def summary_text(results: list[dict], *, figures: str, budget: dict[str, int] = 
             if ex is not None and others and np.isfinite(ex["expected_suboptimality"]):
                 best_other = min(others, key=lambda r: r["expected_suboptimality"])
                 prior = (
-                    f"{ex['expected_suboptimality']:.3f} / {best_other['expected_suboptimality']:.3f} "
+                    f"{_num(ex['expected_suboptimality'], 3)} / "
+                    f"{_num(best_other['expected_suboptimality'], 3)} "
                     f"({best_other['method']}) [{ex['expected_suboptimality_draws']:.3f}]"
                 )
                 if ex["expected_suboptimality"] <= best_other["expected_suboptimality"] + 1e-12:
@@ -206,8 +212,9 @@ def summary_text(results: list[dict], *, figures: str, budget: dict[str, int] = 
                 bm, br = min(base.items(), key=lambda kv: kv[1]["suboptimality"])
                 diff = own["suboptimality"] - br["suboptimality"]
                 tol = 2 * np.hypot(own["suboptimality_se"], br["suboptimality_se"]) + 0.005
-                label = f"`{name}` ({G} {g:g}): centroid {own['suboptimality']:.2f}, best baseline {bm} " + (
-                    f"{br['suboptimality']:.2f}"
+                label = (
+                    f"`{name}` ({G} {g:g}): centroid {_num(own['suboptimality'])}, best baseline {bm} "
+                    f"{_num(br['suboptimality'])}"
                 )
                 (ties if abs(diff) <= tol else wins if diff < 0 else losses).append(label)
             if ex is not None and own is not None and own["suboptimality"] - ex["suboptimality"] > 0.05:
@@ -364,7 +371,7 @@ def report(results: list[dict], names: Sequence[str], *, quick: bool, seconds: f
         "| scenario | gamma' | E max J | standard error | draws |",
         "|---|---|---|---|---|",
         *(
-            f"| {r['scenario']} | {r['target_gamma']:g} | {r['optimal_value']:.4f} | "
+            f"| {r['scenario']} | {r['target_gamma']:g} | {_num(r['optimal_value'], 4)} | "
             f"{r['optimal_stderr']:.4f} | {r['n_draws']} |"
             for r in refs
         ),
@@ -507,7 +514,7 @@ def plot_table_heatmap(
             v = grid[i, j]
             if np.isfinite(v):
                 e = errors[g].get(m, 0.0)
-                label = f"{v:.2f}" + (f"±{e:.2f}" if e >= 0.005 else "")
+                label = _num(v) + (f"±{e:.2f}" if e >= 0.005 else "")
                 if (g, m) in broken:
                     ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, color="0.75"))
                     label += " breaks c."

@@ -141,6 +141,11 @@ def expected_suboptimality(
 ) -> Estimate:
     """The normalised suboptimality under the average of sampled rewards, with its error.
 
+    For the paper's prior prefer :func:`prior_suboptimality`: it scores every policy with
+    the exact prior mean and samples only the expected optimal value. Here the reference is
+    the plan on the *sample* mean, which biases the score of every policy by the sampling
+    error of that mean (large for MCE and BIRL priors, whose values vary widely).
+
     For rewards ``r_1..r_n`` drawn from a prior restricted to the feasible set, the
     average-case objective of eq. ``avg case`` is ``J(pi) = mean_i V^pi(mu0'; r_i) =
     V^pi(mu0'; mean_i r_i)`` (values are linear in the reward), maximised by planning

@@ -1064,7 +1064,9 @@ def _fmt(mean: float, se: float, digits: int) -> str:
     if not np.isfinite(mean):
         return "n/a"
     shown = f"{se:.{digits}f}"
-    return f"{mean:.{digits}f}" + (f" ± {shown}" if float(shown) > 0 else "")
+    # A mean that rounds to zero prints as 0, not -0.
+    value = f"{mean:.{digits}f}".replace("-0." + "0" * digits, "0." + "0" * digits)
+    return value + (f" ± {shown}" if float(shown) > 0 else "")
 
 
 def markdown_table(rows: Sequence[Mapping[str, Any]]) -> str:
