@@ -1072,10 +1072,11 @@ def _fmt(mean: float, se: float, digits: int) -> str:
 def markdown_table(rows: Sequence[Mapping[str, Any]]) -> str:
     """The rows of :func:`summarize` as a markdown table: mean ± standard error over
     seeds; the prior criterion also shows (in brackets) its standard error from the
-    normalisation's draws, shared by every method of the row group."""
+    normalisation's draws, shared by every method of the row group; the last columns are
+    the number of seeds and of demonstrations ``N``."""
     # A metric no row measured (e.g. the hypercube column without PolicyWalk) is left out.
     metrics = [(k, h) for k, h in _METRICS if any(np.isfinite(r[k]) for r in rows)]
-    head = ["scenario", "gamma'", "method", *(h for _, h in metrics)]
+    head = ["scenario", "gamma'", "method", *(h for _, h in metrics), "seeds", "N"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         cells = [str(r["scenario"]), format(r["gamma'"], "g"), str(r["method"])]
@@ -1085,6 +1086,8 @@ def markdown_table(rows: Sequence[Mapping[str, Any]]) -> str:
             if key == "expected_suboptimality" and np.isfinite(r[key]) and np.isfinite(draws):
                 cell += f" [{draws:.3f}]"
             cells.append(cell)
+        n = r.get("n_episodes")
+        cells += [str(r["seeds"]), "?" if n is None else str(n)]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

@@ -200,6 +200,7 @@ def test_summarize_and_markdown_table():
         " 0.300 ± 0.100 ",
         " 0.500 [0.010] ",
     ]
+    assert lines[2].split("|")[-3:-1] == [" 2 ", " 5 "]  # seeds, N
 
 
 def test_scenario_scores_end_to_end():
