@@ -52,6 +52,9 @@ def on_page_markdown(markdown: str, page: Any, config: Any, files: Files) -> str
     if INCLUDE not in markdown:
         return markdown
     summary = transfer_summary((_root(config) / "README.md").read_text(encoding="utf-8"))
+    # The README links results from the repository root; the site serves them under results/.
+    depth = page.file.src_uri.count("/")
+    summary = summary.replace("](benchmarks/results/", "](" + "../" * depth + "results/")
     return markdown.replace(INCLUDE, summary)
 
 

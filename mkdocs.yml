@@ -66,7 +66,11 @@ nav:
       - Wrappers and agents: wrappers.md
       - Environments: environments.md
       - Baselines: baselines.md
+      - Hard constraints: hard-constraints.md
+      - Command line: cli.md
+      - Reliability: reliability.md
   - Results:
+      - Transfer benchmark: transfer.md
       - Benchmarks: benchmarks.md
       - Trust: trust.md
   - API reference:

@@ -575,7 +575,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.quick and out.resolve() == RESULTS.resolve():
         for path, prefix in (
             (ROOT / "README.md", "benchmarks/results/"),
-            (ROOT / "docs" / "transfer.md", "../benchmarks/results/"),
+            (ROOT / "docs" / "transfer.md", "results/"),  # served by the docs hook
         ):
             if replace_block(path, summary_text(results, figures=prefix)):
                 print(f"updated the transfer summary in {path.name}")
