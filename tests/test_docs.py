@@ -73,7 +73,8 @@ def test_mkdocs_build_strict(tmp_path: Path) -> None:
     page = (site / "benchmarks" / "index.html").read_text(encoding="utf-8")
     readme = README.read_text(encoding="utf-8")
     summary = readme.split("<!-- BEGIN transfer-summary -->")[1].split("<!-- END transfer-summary -->")[0]
-    first_scenario = summary.strip().splitlines()[2].split("|")[1].strip()
+    table = [line for line in summary.splitlines() if line.startswith("| ")]
+    first_scenario = table[1].split("|")[1].strip()  # the row after the header
     assert "include transfer-summary" not in page and f"<td>{first_scenario}</td>" in page
     # The API reference is generated from the docstrings, not left as a ::: directive.
     api = (site / "api" / "centroids" / "index.html").read_text(encoding="utf-8")
