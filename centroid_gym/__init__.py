@@ -37,8 +37,20 @@ from centroid_gym.evaluation import (
 from centroid_gym.feasible import sample_feasible_rewards, sample_hypercube_rewards
 
 # Foundation: the model and the planners.
+from centroid_gym.learned import (
+    LearnedCentroid,
+    LearnedCentroidReward,
+    ObservationDataset,
+    collect_observations,
+)
 from centroid_gym.lp import constrained_plan, flow_constraints, policy_from_occupancy
 from centroid_gym.mdp import TabularMDP, TabularModel
+from centroid_gym.model_estimation import (
+    EmpiricalModel,
+    Transitions,
+    estimate_model,
+    transitions_from_demonstrations,
+)
 from centroid_gym.planning import (
     ConvergenceWarning,
     boltzmann_policy,
@@ -66,17 +78,24 @@ __all__ = [
     "ConvergenceWarning",
     "DatasetError",
     "Demonstrations",
+    "EmpiricalModel",
     "Estimate",
     "ExpertRecorder",
+    "LearnedCentroid",
+    "LearnedCentroidReward",
+    "ObservationDataset",
     "QLearning",
     "TabularMDP",
     "TabularModel",
+    "Transitions",
     "__version__",
     "boltzmann_policy",
     "collect",
+    "collect_observations",
     "constrained_plan",
     "constraint_violation",
     "estimate_centroid",
+    "estimate_model",
     "exact_centroid",
     "expected_cost",
     "expected_suboptimality",
@@ -101,6 +120,7 @@ __all__ = [
     "support",
     "train_sb3",
     "transfer",
+    "transitions_from_demonstrations",
     "value_iteration",
     "visit_probability",
 ]

@@ -9,7 +9,7 @@ import gymnasium as gym
 
 from centroid_envs.toy_text import FROZEN_LAKE_SHIFTED_MAP
 
-__all__ = ["ENV_IDS", "PAIRS", "make_pair", "register_envs"]
+__all__ = ["CLASSIC_ENV_IDS", "CLASSIC_PAIRS", "ENV_IDS", "PAIRS", "make_pair", "register_envs"]
 
 _FL = "centroid_envs.toy_text:FrozenLakeTabularEnv"
 _CW = "centroid_envs.toy_text:CliffWalkingTabularEnv"
@@ -52,10 +52,41 @@ PAIRS: dict[str, tuple[str, str]] = {
     "distshift": ("MiniGrid-DistShift1-v0", "MiniGrid-DistShift2-v0"),
 }
 
+_CP = "centroid_envs.physics:CartPolePhysics"
+_MC = "centroid_envs.physics:MountainCarPhysics"
+_AC = "centroid_envs.physics:AcrobotPhysics"
+
+#: Classic control with shifted physics (``Box`` observations, no tabular model: see
+#: :class:`~centroid_envs.DiscretizeObservation`). Same layout as ``_SPECS``; the time
+#: limits are Gymnasium's.
+_CLASSIC_SPECS: dict[str, tuple[str, dict[str, Any], int | None]] = {
+    "centroid_gym/CartPole-source-v0": (_CP, {}, 500),
+    # A pole twice as long (half-length 1.0 m) and three times as heavy (0.3 kg).
+    "centroid_gym/CartPole-target-v0": (_CP, {"length": 1.0, "masspole": 0.3}, 500),
+    "centroid_gym/MountainCar-source-v0": (_MC, {}, 200),
+    # A weaker engine: 80% of the stock force.
+    "centroid_gym/MountainCar-target-v0": (_MC, {"force": 0.0008}, 200),
+    "centroid_gym/Acrobot-source-v0": (_AC, {}, 500),
+    # A heavier second link (1.5 kg).
+    "centroid_gym/Acrobot-target-v0": (_AC, {"link_mass_2": 1.5}, 500),
+}
+
+#: Every registered classic-control id (kept apart from :data:`ENV_IDS`, whose
+#: environments all have a tabular model).
+CLASSIC_ENV_IDS: tuple[str, ...] = tuple(_CLASSIC_SPECS)
+
+#: Classic-control pair name -> (source id, target id): the same environment with
+#: shifted physics (see :mod:`centroid_envs.physics`).
+CLASSIC_PAIRS: dict[str, tuple[str, str]] = {
+    "cartpole": ("centroid_gym/CartPole-source-v0", "centroid_gym/CartPole-target-v0"),
+    "mountaincar": ("centroid_gym/MountainCar-source-v0", "centroid_gym/MountainCar-target-v0"),
+    "acrobot": ("centroid_gym/Acrobot-source-v0", "centroid_gym/Acrobot-target-v0"),
+}
+
 
 def register_envs() -> None:
     """Register every environment of the suite with Gymnasium (idempotent)."""
-    for env_id, (entry_point, kwargs, max_steps) in _SPECS.items():
+    for env_id, (entry_point, kwargs, max_steps) in (_SPECS | _CLASSIC_SPECS).items():
         if env_id not in gym.registry:
             gym.register(env_id, entry_point=entry_point, kwargs=kwargs, max_episode_steps=max_steps)
 
@@ -65,10 +96,15 @@ def make_pair(name: str, **kwargs: Any) -> tuple[gym.Env, gym.Env]:
 
     ``kwargs`` go to both ``gym.make`` calls (``render_mode=...``, or for ``"gridworld"``
     any option of :class:`~centroid_envs.GridWorldEnv`, such as ``size`` or ``start``).
-    Both environments have a ``tabular_model()`` and share their state indices.
+    Both environments have a ``tabular_model()`` and share their state indices, except
+    for the classic-control pairs of :data:`CLASSIC_PAIRS` (``Box`` observations).
     """
+    if name in CLASSIC_PAIRS:
+        register_envs()
+        return tuple(gym.make(i, **kwargs) for i in CLASSIC_PAIRS[name])  # type: ignore[return-value]
     if name not in PAIRS:
-        raise ValueError(f"name must be one of {', '.join(map(repr, PAIRS))}, got {name!r}")
+        names = (*PAIRS, *CLASSIC_PAIRS)
+        raise ValueError(f"name must be one of {', '.join(map(repr, names))}, got {name!r}")
     source_id, target_id = PAIRS[name]
     if name == "distshift":
         import minigrid  # noqa: F401  (registers the MiniGrid ids)
