@@ -42,6 +42,7 @@ from centroid_gym.learned import (
     LearnedCentroidReward,
     ObservationDataset,
     collect_observations,
+    termination_penalty,
 )
 from centroid_gym.lp import constrained_plan, flow_constraints, policy_from_occupancy
 from centroid_gym.mdp import TabularMDP, TabularModel
@@ -118,6 +119,7 @@ __all__ = [
     "soft_value_iteration",
     "state_mapper",
     "support",
+    "termination_penalty",
     "train_sb3",
     "transfer",
     "transitions_from_demonstrations",

@@ -42,6 +42,7 @@ __all__ = [
     "LearnedCentroidReward",
     "ObservationDataset",
     "collect_observations",
+    "termination_penalty",
 ]
 
 #: ``reward(obs, action)``: ``obs (n, d)`` and ``action (n,)`` give ``(n,)`` rewards.
@@ -489,6 +490,32 @@ class _threads:
 
 
 # -- the reward wrapper ------------------------------------------------------------------
+def termination_penalty(*, pi_min: float, gamma: float) -> float:
+    """``gamma log(pi_min) / (1 - gamma)``: the discounted reward, seen from the
+    terminating step, of an absorbing state *outside* the expert's support.
+
+    The library's termination convention gives every terminal state the reward 0. For
+    a centroid, whose rewards are all ``<= 0``, that makes ending an episode the best
+    thing an agent can do whenever the expert's own actions cost anything (MCE with a
+    stochastic expert) and never worse than imitating (BIRL): an agent trained on it
+    learns to drop CartPole's pole. In the paper's infinite-horizon model a termination
+    the expert *never* produced is an absorbing state outside its support, where every
+    action earns the agnostic ``log pi_min`` (the estimators' value for unvisited
+    states) forever. Pass this value as ``termination_reward`` to
+    :class:`LearnedCentroidReward` when the demonstrations never terminate (CartPole's
+    failures); keep 0 when the expert's own episodes end by termination (MountainCar's
+    goal), which is then inside the support. An opt-in departure from the convention,
+    applied only to what the expert never showed.
+    """
+    pi_min = check_positive(pi_min, name="pi_min")
+    if pi_min > 1.0:
+        raise ValueError(f"pi_min must lie in (0, 1], got {pi_min!r}")
+    g = float(gamma)
+    if not 0.0 <= g < 1.0:
+        raise ValueError(f"gamma must be in [0, 1), got {gamma!r}")
+    return g * math.log(pi_min) / (1.0 - g)
+
+
 class LearnedCentroidReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Replace the reward of each step by ``reward(obs, action)``, ``obs`` the observation
     the action was taken at: the sibling of :class:`~centroid_gym.CentroidReward` for
@@ -506,13 +533,20 @@ class LearnedCentroidReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
     Args:
         env: an environment with a ``Discrete`` action space.
         reward: a :class:`LearnedCentroid` or a batched callable as above.
+        termination_reward: added to the reward of every terminating step (default 0,
+            the convention); :func:`termination_penalty` gives the value of an absorbing
+            state outside the expert's support, for terminations the expert never
+            produced.
 
     Raises:
         TypeError: on a non-``Discrete`` action space or a reward that is not callable.
+        ValueError: on a ``termination_reward`` that is not finite.
     """
 
-    def __init__(self, env: gym.Env, reward: LearnedCentroid | RewardFn) -> None:
-        gym.utils.RecordConstructorArgs.__init__(self, reward=reward)
+    def __init__(
+        self, env: gym.Env, reward: LearnedCentroid | RewardFn, *, termination_reward: float = 0.0
+    ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, reward=reward, termination_reward=termination_reward)
         gym.Wrapper.__init__(self, env)
         if not isinstance(env.action_space, spaces.Discrete):
             raise TypeError(f"LearnedCentroidReward needs a Discrete action space, got {env.action_space!r}")
@@ -521,6 +555,11 @@ class LearnedCentroidReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
             raise TypeError(
                 f"reward must be a LearnedCentroid or a callable reward(obs, action), got {describe(reward)}"
             )
+        if isinstance(termination_reward, bool) or not isinstance(termination_reward, int | float):
+            raise TypeError(f"termination_reward must be a number, got {describe(termination_reward)}")
+        if not math.isfinite(termination_reward):
+            raise ValueError(f"termination_reward must be finite, got {termination_reward!r}")
+        self._end = float(termination_reward)
         self._fn = fn
         self._a0 = int(env.action_space.start)
         self._obs: np.ndarray | None = None
@@ -540,4 +579,4 @@ class LearnedCentroidReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
         obs, original, terminated, truncated, info = self.env.step(action)
         info["original_reward"] = original
         self._obs = np.asarray(obs, dtype=np.float64).reshape(1, -1)
-        return obs, r, terminated, truncated, info
+        return obs, r + self._end if terminated else r, terminated, truncated, info

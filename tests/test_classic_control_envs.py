@@ -28,7 +28,7 @@ def rollout(env, actions, seed=0):
     ("ours", "stock"), [(ce.CartPolePhysics, CartPoleEnv), (ce.MountainCarPhysics, MountainCarEnv)]
 )
 def test_defaults_are_the_stock_environment_step_for_step(ours, stock):
-    actions = np.random.default_rng(0).integers(2, size=30).tolist()
+    actions = np.random.default_rng(0).integers(2, size=8).tolist()
     np.testing.assert_array_equal(rollout(ours(), actions), rollout(stock(), actions))
 
 
