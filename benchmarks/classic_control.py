@@ -1,6 +1,6 @@
 """Classic-control transfer under shifted physics: discretised and learned centroids.
 
-    .venv/bin/python benchmarks/classic_control.py           # 3 seeds, 20k PPO steps per agent
+    .venv/bin/python benchmarks/classic_control.py           # 3 seeds, 15k PPO steps per agent
     .venv/bin/python benchmarks/classic_control.py --quick   # 1 seed, 5k steps
 
 Writes ``benchmarks/results/classic_control.md`` (or ``classic_control_quick.md``), the
@@ -99,6 +99,7 @@ METHODS = [
     ("bc_learned", "BC (learned classifier, greedy)"),
     ("plan_disc", "plan on empirical M' (discretised centroid)"),
     ("ppo_disc", "PPO on discretised centroid"),
+    ("ppo_disc_conv", "PPO on discretised centroid, termination earning 0"),
     ("ppo_learned", "PPO on learned centroid"),
     ("ppo_oracle", "PPO on true reward (oracle)"),
 ]
@@ -190,14 +191,19 @@ def run_seed(setup: PairSetup, seed: int, steps: int, n_eval: int) -> tuple[dict
 
     box = gym.spaces.Box(-np.inf, np.inf, shape=mean.shape, dtype=np.float32)
     train_seconds = {}
-    for key, reward in (
-        ("ppo_disc", disc.reward_fn(centroid)),
-        ("ppo_learned", learned),
-        ("ppo_oracle", None),
-    ):
+    runs = [
+        ("ppo_disc", disc.reward_fn(centroid), end),
+        ("ppo_disc_conv", disc.reward_fn(centroid), 0.0),
+        ("ppo_learned", learned, end),
+        ("ppo_oracle", None, 0.0),
+    ]
+    for key, reward, end_reward in runs:
+        if key == "ppo_disc_conv" and end == 0.0:  # the same agent as ppo_disc
+            out[key] = out["ppo_disc"]
+            continue
         env = gym.make(tgt_id)
         if reward is not None:
-            env = cg.LearnedCentroidReward(env, reward, termination_reward=end)
+            env = cg.LearnedCentroidReward(env, reward, termination_reward=end_reward)
         env = gym.wrappers.TransformObservation(env, standardise, box)
         t0 = time.perf_counter()
         agent = cg.train_sb3("ppo", env, total_timesteps=steps, seed=seed, **PPO_KWARGS)
@@ -231,9 +237,12 @@ def fmt(m: float, se: float | None) -> str:
     return f"{m:.1f}" if se is None else f"{m:.1f} ± {se:.1f}"
 
 
-def prose(name: str, stats: dict[str, tuple[float, float | None]], agree: dict[str, float]) -> str:
+def prose(
+    name: str, stats: dict[str, tuple[float, float | None]], agree: dict[str, float], has_conv: bool
+) -> str:
     """What the figures of one pair say, in words."""
-    e, o = stats["expert"][0], stats["ppo_oracle"][0]
+    e, o, bc = stats["expert"][0], stats["ppo_oracle"][0], stats["bc_disc"][0]
+    conv = stats["ppo_disc_conv"][0]
     d, lrn = stats["ppo_disc"][0], stats["ppo_learned"][0]
     u = stats["uniform"][0]
     span = max(abs(e - u), 1e-9)
@@ -254,9 +263,35 @@ def prose(name: str, stats: dict[str, tuple[float, float | None]], agree: dict[s
     parts.append(
         f"The centroid-trained agents act like the controller on {agree['ppo_disc']:.0%} (discretised) and "
         f"{agree['ppo_learned']:.0%} (learned) of their steps, against {agree['ppo_oracle']:.0%} for the "
-        "oracle: the centroid rewards replaying the expert's actions, so it transfers exactly as well as "
-        "the expert's own behaviour survives the new physics."
+        "oracle: the centroid rewards replaying the expert's actions, so it transfers as well as the "
+        f"expert's behaviour survives the new physics (the controller itself scores {e:.1f} in M')."
     )
+    if bc >= max(d, lrn):
+        parts.append(
+            f"BC transfer, which needs no training in M' at all, scores {bc:.1f}: the centroid-trained "
+            "agents add nothing over replaying the expert here, as expected when the shift leaves the "
+            "expert's actions good."
+        )
+    else:
+        parts.append(
+            f"BC transfer (no training in M') scores {bc:.1f}, below the best centroid-trained agent: BC "
+            "replays the demonstrator's noisy action frequencies bin by bin (uniform in unvisited bins), "
+            "where PPO's greedy policy keeps only the most rewarded action and generalises across bins."
+        )
+    if has_conv and conv < d:
+        parts.append(
+            f"With the library's convention instead (termination earning 0), the same agent scores "
+            f"{conv:.1f} and acts like the controller on {agree['ppo_disc_conv']:.0%} of its steps: every "
+            "centroid reward is <= 0, so under that convention ending the episode is never worse than "
+            "imitating, and the agent drifts towards it."
+        )
+    elif has_conv:
+        parts.append(
+            "With the library's convention instead (termination earning 0) the same agent scores "
+            f"{conv:.1f}: "
+            "within this budget it has not learned that ending the episode costs it nothing, so the "
+            "termination penalty made no difference here."
+        )
     return " ".join(parts)
 
 
@@ -268,12 +303,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--pairs", nargs="+", default=list(SETUPS), choices=list(SETUPS))
     parser.add_argument("--seeds", type=int, default=None, help="number of seeds (default 3, quick 1)")
     parser.add_argument(
-        "--steps", type=int, default=None, help="PPO steps per agent (default 20000, quick 5000)"
+        "--steps", type=int, default=None, help="PPO steps per agent (default 15000, quick 5000)"
     )
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     n_seeds = args.seeds or (1 if args.quick else 3)
-    steps = args.steps or (5_000 if args.quick else 20_000)
+    steps = args.steps or (5_000 if args.quick else 15_000)
     n_eval = 3 if args.quick else 10
     t_start = time.perf_counter()
 
@@ -315,7 +350,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"PPO training time per agent (seed 0): "
                 + ", ".join(f"{k} {v:.0f} s" for k, v in facts["train_seconds"].items())
                 + ".\n\n"
-                + prose(name, stats, agree),
+                + prose(name, stats, agree, facts["termination_reward"] != 0.0),
             )
         )
         results[name]["stats"] = stats
@@ -348,8 +383,9 @@ def main(argv: list[str] | None = None) -> int:
                 "(an extension beyond the paper's tabular theorems: the bins make the process only "
                 "approximately Markov, and the classifier has no notion of support; see the classic-control "
                 "page of the docs). Every centroid reward is <= 0, so under the library's termination "
-                "convention (terminal states earn 0) an agent would rather end the episode than pay for "
-                "imitating: on CartPole it learns to drop the pole. A termination the expert never produced "
+                "convention (terminal states earn 0) ending an episode is never worse for an agent than "
+                "imitating (the row 'termination earning 0' measures what that does). A termination the "
+                "expert never produced "
                 "is, in the paper's infinite-horizon model, an absorbing state outside its support earning "
                 "log pi_min forever, which is what termination_penalty adds at the terminating step; "
                 "MountainCar's expert does terminate (at the goal), so there it stays 0. The centroid's "
@@ -359,7 +395,8 @@ def main(argv: list[str] | None = None) -> int:
             ),
             (
                 "Notes",
-                f"PPO ({PPO_KWARGS}) on standardised observations for every agent; one torch thread; total run time "
+                f"PPO ({PPO_KWARGS}) on standardised observations for every agent; one torch thread; "
+                f"total run time "
                 f"{total / 60:.1f} min on a shared 2-core machine (times indicative only).",
             ),
         ],
@@ -381,6 +418,7 @@ def main(argv: list[str] | None = None) -> int:
         "bc_learned": "tab:green",
         "plan_disc": "tab:purple",
         "ppo_disc": "tab:blue",
+        "ppo_disc_conv": "lightsteelblue",
         "ppo_learned": "tab:cyan",
         "ppo_oracle": "tab:red",
     }
