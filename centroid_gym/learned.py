@@ -220,10 +220,10 @@ class LearnedCentroid:
     Options are set here, :meth:`fit` learns from ``(obs, action)`` arrays, learned
     values end in ``_`` (scikit-learn style). The network is an MLP with ReLU hidden
     layers on standardised inputs (``hidden=()`` gives a linear softmax model), trained
-    by Adam on the cross-entropy in shuffled mini-batches; after each epoch the loss on
-    a held-out split (``val_fraction`` of the rows, drawn at random) is measured and the
-    parameters of the best epoch are kept; training stops after ``patience`` epochs
-    without improvement. The same seed and data give the same bytes.
+    by Adam (the update of ``torch.optim.Adam``) on the cross-entropy in shuffled
+    mini-batches; after each epoch the loss on a held-out split (``val_fraction`` of the
+    rows, drawn at random) is measured and the parameters of the best epoch are kept;
+    training stops after ``patience`` epochs without improvement. The same seed and data give the same bytes.
 
     Args:
         model: ``"mce"`` or ``"birl"``.
@@ -344,7 +344,7 @@ class LearnedCentroid:
             net = _mlp(d, self.hidden, A)
             Xt = torch.as_tensor((X - mean) / scale, dtype=torch.float32)
             yt = torch.tensor(np.array(y), dtype=torch.int64)
-            opt = torch.optim.Adam(net.parameters(), lr=self.learning_rate, weight_decay=self.weight_decay)
+            opt = _Adam(list(net.parameters()), lr=self.learning_rate, weight_decay=self.weight_decay)
             loss_fn = torch.nn.CrossEntropyLoss()
             best, best_state, best_epoch, stale = math.inf, None, 0, 0
             train_hist, val_hist = [], []
@@ -467,6 +467,39 @@ def _mlp(d: int, hidden: tuple[int, ...], n_out: int) -> Any:
         width = h
     layers.append(torch.nn.Linear(width, n_out))
     return torch.nn.Sequential(*layers)
+
+
+class _Adam:
+    """Adam (Kingma and Ba 2015) with L2 weight decay added to the gradient: the update of
+    ``torch.optim.Adam`` (default betas and eps), written out because constructing any
+    ``torch.optim`` optimiser imports ``torch._dynamo``, which takes seconds once per
+    process, far more than fitting a small classifier."""
+
+    def __init__(self, params: list[Any], *, lr: float, weight_decay: float) -> None:
+        import torch
+
+        self.params, self.lr, self.wd = params, lr, weight_decay
+        self.betas, self.eps, self.t = (0.9, 0.999), 1e-8, 0
+        self.m = [torch.zeros_like(p) for p in params]
+        self.v = [torch.zeros_like(p) for p in params]
+
+    def zero_grad(self) -> None:
+        for p in self.params:
+            p.grad = None
+
+    def step(self) -> None:
+        import torch
+
+        self.t += 1
+        b1, b2 = self.betas
+        step_size = self.lr / (1.0 - b1**self.t)
+        root_c2 = math.sqrt(1.0 - b2**self.t)
+        with torch.no_grad():
+            for p, m, v in zip(self.params, self.m, self.v, strict=True):
+                g = p.grad if self.wd == 0.0 else p.grad.add(p, alpha=self.wd)
+                m.mul_(b1).add_(g, alpha=1.0 - b1)
+                v.mul_(b2).addcmul_(g, g, value=1.0 - b2)
+                p.addcdiv_(m, (v.sqrt() / root_c2).add_(self.eps), value=-step_size)
 
 
 class _threads:
