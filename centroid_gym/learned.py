@@ -530,8 +530,8 @@ def termination_penalty(*, pi_min: float, gamma: float) -> float:
     The library's termination convention gives every terminal state the reward 0. For
     a centroid, whose rewards are all ``<= 0``, that makes ending an episode the best
     thing an agent can do whenever the expert's own actions cost anything (MCE with a
-    stochastic expert) and never worse than imitating (BIRL): an agent trained on it
-    learns to drop CartPole's pole. In the paper's infinite-horizon model a termination
+    stochastic expert) and never worse than imitating (BIRL): nothing in the reward asks
+    an agent to keep CartPole's pole up. In the paper's infinite-horizon model a termination
     the expert *never* produced is an absorbing state outside its support, where every
     action earns the agnostic ``log pi_min`` (the estimators' value for unvisited
     states) forever. Pass this value as ``termination_reward`` to

@@ -157,3 +157,26 @@ def test_observation_datasets_record_the_controller_and_discretise_consistently(
     obs, _ = env_r.reset(seed=0)
     _, r, *_ = env_r.step(ce.cartpole_controller(obs))
     assert r == pytest.approx(lc.reward(obs, ce.cartpole_controller(obs))) and r > -0.7
+
+
+def test_termination_reward_is_added_on_terminating_steps_only():
+    penalty = cg.termination_penalty(pi_min=1e-6, gamma=0.99)
+    assert penalty == pytest.approx(0.99 * math.log(1e-6) / 0.01)  # log pi_min forever, one step on
+
+    def reward(obs, action):
+        return np.full(len(obs), -0.5)
+
+    env = cg.LearnedCentroidReward(
+        gym.make("centroid_gym/CartPole-source-v0"), reward, termination_reward=penalty
+    )
+    env.reset(seed=0)
+    rewards, terminated = [], False
+    while not terminated:  # pushing right drops the pole within a few dozen steps
+        _, r, terminated, truncated, _ = env.step(1)
+        rewards.append(r)
+        assert not truncated
+    assert rewards[:-1] == [-0.5] * (len(rewards) - 1) and rewards[-1] == pytest.approx(-0.5 + penalty)
+    with pytest.raises(ValueError, match="termination_reward must be finite"):
+        cg.LearnedCentroidReward(gym.make("CartPole-v1"), reward, termination_reward=float("nan"))
+    with pytest.raises(ValueError, match=r"gamma must be in \[0, 1\)"):
+        cg.termination_penalty(pi_min=1e-6, gamma=1.0)
