@@ -76,19 +76,28 @@ class PairSetup:
     """How one pair is run."""
 
     name: str
+    """The pair's name in ``centroid_envs.CLASSIC_PAIRS``."""
     controller: Any
+    """The noise-free expert ``controller(obs) -> action``."""
     n_actions: int
+    """Number of actions."""
     n_demos: int
+    """Expert episodes recorded in the source."""
     n_explore: int
+    """Episodes of the noisier controller in the target, for the empirical model."""
     bins: tuple[int, ...]
+    """Bins per observation dimension."""
     quantile: bool
-    low: tuple[float, ...] | None = None
-    high: tuple[float, ...] | None = None
+    """Quantile edges fitted on the demonstrations (else uniform between the space's bounds)."""
+    worst: float = 0.0
+    """The lowest return possible (the bars of the figure start there)."""
 
 
 SETUPS = {
     "cartpole": PairSetup("cartpole", ce.cartpole_controller, 2, 20, 30, (3, 3, 6, 6), quantile=True),
-    "mountaincar": PairSetup("mountaincar", ce.mountain_car_controller, 3, 30, 60, (12, 12), quantile=False),
+    "mountaincar": PairSetup(
+        "mountaincar", ce.mountain_car_controller, 3, 30, 60, (12, 12), quantile=False, worst=-200.0
+    ),
 }
 
 METHODS = [
@@ -237,6 +246,11 @@ def fmt(m: float, se: float | None) -> str:
     return f"{m:.1f}" if se is None else f"{m:.1f} ± {se:.1f}"
 
 
+def clearly_above(a: tuple[float, float | None], b: tuple[float, float | None]) -> bool:
+    """Whether mean ``a`` exceeds mean ``b`` by more than two standard errors of the difference."""
+    return a[0] - b[0] > 2.0 * float(np.hypot(a[1] or 0.0, b[1] or 0.0)) + 1e-9
+
+
 def prose(
     name: str, stats: dict[str, tuple[float, float | None]], agree: dict[str, float], has_conv: bool
 ) -> str:
@@ -252,14 +266,18 @@ def prose(
         f"uniform to the expert), on the learned centroid {lrn:.1f} ({(lrn - u) / span:.0%}), and on the "
         f"true reward {o:.1f} ({(o - u) / span:.0%}), all with the same budget."
     ]
-    if max(d, lrn) > o + 1e-9:
+    best = "ppo_learned" if lrn >= d else "ppo_disc"
+    worst_c = "ppo_disc" if best == "ppo_learned" else "ppo_learned"
+    if clearly_above(stats[best], stats["ppo_oracle"]):
         parts.append(
-            "A centroid-trained agent beats the oracle here: the centroid is a dense reward (every step says "
-            "how expert-like the action was) where the true reward is sparse or slow to credit, so within a "
-            "short budget imitation is the easier problem."
+            "A centroid-trained agent beats the oracle by more than two standard errors: the centroid is a "
+            "dense reward (every step says how expert-like the action was) where the true reward is sparse "
+            "or slow to credit, so within a short budget imitation is the easier problem."
         )
-    elif min(d, lrn) < o - 1e-9:
+    elif clearly_above(stats["ppo_oracle"], stats[worst_c]):
         parts.append("The oracle learns more from the same budget than at least one centroid-trained agent.")
+    else:
+        parts.append("Centroid-trained agents and the oracle are within two standard errors of each other.")
     parts.append(
         f"The centroid-trained agents act like the controller on {agree['ppo_disc']:.0%} (discretised) and "
         f"{agree['ppo_learned']:.0%} (learned) of their steps, against {agree['ppo_oracle']:.0%} for the "
@@ -278,7 +296,7 @@ def prose(
             "replays the demonstrator's noisy action frequencies bin by bin (uniform in unvisited bins), "
             "where PPO's greedy policy keeps only the most rewarded action and generalises across bins."
         )
-    if has_conv and conv < d:
+    if has_conv and clearly_above(stats["ppo_disc"], stats["ppo_disc_conv"]):
         parts.append(
             f"With the library's convention instead (termination earning 0), the same agent scores "
             f"{conv:.1f} and acts like the controller on {agree['ppo_disc_conv']:.0%} of its steps: every "
@@ -288,9 +306,8 @@ def prose(
     elif has_conv:
         parts.append(
             "With the library's convention instead (termination earning 0) the same agent scores "
-            f"{conv:.1f}: "
-            "within this budget it has not learned that ending the episode costs it nothing, so the "
-            "termination penalty made no difference here."
+            f"{conv:.1f}, within two standard errors of it: the termination penalty made no clear "
+            "difference here."
         )
     return " ".join(parts)
 
@@ -328,8 +345,11 @@ def main(argv: list[str] | None = None) -> int:
             for k, v in ce.physics_of(gym.make(tgt_id)).items()
             if ce.physics_of(gym.make(src_id))[k] != v
         }
+        penalised = any(f["termination_reward"] != 0.0 for _, f in per_seed)
         for key, label in METHODS:
             budget = f"{steps:,}" if key.startswith("ppo") else "-"
+            if key == "ppo_disc_conv" and not penalised:
+                label += " (the agent above: no penalty here)"
             rows.append([name, label, fmt(*stats[key]), f"{agree[key]:.0%}", budget])
         sections.append(
             (
@@ -350,7 +370,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"PPO training time per agent (seed 0): "
                 + ", ".join(f"{k} {v:.0f} s" for k, v in facts["train_seconds"].items())
                 + ".\n\n"
-                + prose(name, stats, agree, facts["termination_reward"] != 0.0),
+                + prose(name, stats, agree, penalised),
             )
         )
         results[name]["stats"] = stats
@@ -427,7 +447,9 @@ def main(argv: list[str] | None = None) -> int:
         keys = [k for k, _ in METHODS]
         means = [stats[k][0] for k in keys]
         errs = [stats[k][1] or 0.0 for k in keys]
-        ax.barh(range(len(keys)), means, xerr=errs, color=[colours[k] for k in keys], capsize=3)
+        worst = SETUPS[pair].worst
+        widths = [m - worst for m in means]
+        ax.barh(range(len(keys)), widths, left=worst, xerr=errs, color=[colours[k] for k in keys], capsize=3)
         ax.set_yticks(range(len(keys)), [label for _, label in METHODS], fontsize=8)
         ax.invert_yaxis()
         ax.set_xlabel("true return in the target M' (higher is better)")

@@ -110,13 +110,6 @@ class ObservationDataset:
         """The number of transitions ``T``."""
         return self.actions.size
 
-    def returns(self, rewards: np.ndarray) -> np.ndarray:
-        """``(E,)`` per-episode sums of a ``(T,)`` per-step quantity."""
-        rewards = np.asarray(rewards, dtype=np.float64)
-        return np.add.reduceat(np.append(rewards, 0.0), self.episode_starts[:-1]) * (
-            np.diff(self.episode_starts) > 0
-        )
-
     def discretize(
         self,
         to_state: Callable[[np.ndarray], np.ndarray],

@@ -11,14 +11,13 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
 from gymnasium.envs.classic_control.acrobot import AcrobotEnv
 from gymnasium.envs.classic_control.cartpole import CartPoleEnv
 from gymnasium.envs.classic_control.mountain_car import MountainCarEnv
 
 from centroid_gym._checks import check_positive
 
-__all__ = ["AcrobotPhysics", "CartPolePhysics", "MountainCarPhysics"]
+__all__ = ["AcrobotPhysics", "CartPolePhysics", "MountainCarPhysics", "physics_of"]
 
 
 class CartPolePhysics(CartPoleEnv):
@@ -118,4 +117,4 @@ def physics_of(env: Any) -> dict[str, float]:
             "env must wrap CartPolePhysics, MountainCarPhysics or AcrobotPhysics, got "
             f"{type(unwrapped).__name__}"
         )
-    return {k: float(np.float64(v)) for k, v in unwrapped.physics.items()}
+    return dict(unwrapped.physics)
