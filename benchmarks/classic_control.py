@@ -252,7 +252,11 @@ def clearly_above(a: tuple[float, float | None], b: tuple[float, float | None]) 
 
 
 def prose(
-    name: str, stats: dict[str, tuple[float, float | None]], agree: dict[str, float], has_conv: bool
+    name: str,
+    stats: dict[str, tuple[float, float | None]],
+    agree: dict[str, float],
+    has_conv: bool,
+    seeds: dict[str, list[float]],
 ) -> str:
     """What the figures of one pair say, in words."""
     e, o, bc = stats["expert"][0], stats["ppo_oracle"][0], stats["bc_disc"][0]
@@ -296,6 +300,10 @@ def prose(
             "replays the demonstrator's noisy action frequencies bin by bin (uniform in unvisited bins), "
             "where PPO's greedy policy keeps only the most rewarded action and generalises across bins."
         )
+
+    def per_seed(key: str) -> str:
+        return ", ".join(f"{v:.1f}" for v in seeds[key])
+
     if has_conv and clearly_above(stats["ppo_disc"], stats["ppo_disc_conv"]):
         parts.append(
             f"With the library's convention instead (termination earning 0), the same agent scores "
@@ -306,8 +314,9 @@ def prose(
     elif has_conv:
         parts.append(
             "With the library's convention instead (termination earning 0) the same agent scores "
-            f"{conv:.1f}, within two standard errors of it: the termination penalty made no clear "
-            "difference here."
+            f"{conv:.1f}, within two standard errors of it, so the mean shows no clear difference; per "
+            f"seed it scores {per_seed('ppo_disc_conv')} against {per_seed('ppo_disc')} with the penalty "
+            f"(the uniform policy scores {u:.1f})."
         )
     return " ".join(parts)
 
@@ -370,7 +379,9 @@ def main(argv: list[str] | None = None) -> int:
                 f"PPO training time per agent (seed 0): "
                 + ", ".join(f"{k} {v:.0f} s" for k, v in facts["train_seconds"].items())
                 + ".\n\n"
-                + prose(name, stats, agree, penalised),
+                + prose(
+                    name, stats, agree, penalised, {k: [r[k][0] for r, _ in per_seed] for k, _ in METHODS}
+                ),
             )
         )
         results[name]["stats"] = stats
