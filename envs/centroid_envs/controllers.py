@@ -3,10 +3,10 @@
 Each is a function ``controller(obs) -> action`` of the raw observation (batched: an
 ``(n, d)`` array gives ``(n,)`` actions), usable as the policy of
 :func:`centroid_gym.collect` or :func:`centroid_gym.learned.collect_observations`.
-Measured over 10 seeds (``benchmarks/classic_control.py`` reports the same in each
-target): CartPole 500 (the time limit) on the stock physics and with a pole twice as
-long and three times as heavy; MountainCar about -120 on the stock physics; Acrobot
-about -100.
+Measured when they were written (10 episodes; Acrobot 5): CartPole 500 (the time limit)
+on the stock physics and with a pole twice as long and three times as heavy;
+MountainCar about -120 on the stock physics; Acrobot about -100. The classic-control
+benchmark reports the first two in their targets.
 """
 
 from __future__ import annotations
