@@ -43,8 +43,21 @@ from centroid_gym.evaluation import (
 from centroid_gym.feasible import feasible_reward_mean, sample_feasible_rewards, sample_hypercube_rewards
 
 # Foundation: the model and the planners.
+from centroid_gym.learned import (
+    LearnedCentroid,
+    LearnedCentroidReward,
+    ObservationDataset,
+    collect_observations,
+    termination_penalty,
+)
 from centroid_gym.lp import constrained_plan, flow_constraints, policy_from_occupancy
 from centroid_gym.mdp import TabularMDP, TabularModel
+from centroid_gym.model_estimation import (
+    EmpiricalModel,
+    Transitions,
+    estimate_model,
+    transitions_from_demonstrations,
+)
 from centroid_gym.planning import (
     ConvergenceWarning,
     boltzmann_policy,
@@ -72,20 +85,27 @@ __all__ = [
     "ConvergenceWarning",
     "DatasetError",
     "Demonstrations",
+    "EmpiricalModel",
     "EpisodeReturns",
     "Estimate",
     "ExpertRecorder",
+    "LearnedCentroid",
+    "LearnedCentroidReward",
+    "ObservationDataset",
     "PriorCriterion",
     "QLearning",
     "TabularMDP",
     "TabularModel",
+    "Transitions",
     "__version__",
     "boltzmann_policy",
     "collect",
+    "collect_observations",
     "constrained_plan",
     "constraint_violation",
     "control_variate_mean",
     "estimate_centroid",
+    "estimate_model",
     "evaluate_returns",
     "exact_centroid",
     "expected_cost",
@@ -114,8 +134,10 @@ __all__ = [
     "soft_value_iteration",
     "state_mapper",
     "support",
+    "termination_penalty",
     "train_sb3",
     "transfer",
+    "transitions_from_demonstrations",
     "value_iteration",
     "visit_probability",
 ]
