@@ -67,6 +67,7 @@ nav:
       - Environments: environments.md
       - Baselines: baselines.md
       - Hard constraints: hard-constraints.md
+      - Beyond tabular: classic_control.md
       - Command line: cli.md
       - Reliability: reliability.md
   - Results:

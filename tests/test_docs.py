@@ -26,11 +26,7 @@ LINK = re.compile(r"\]\(((?:docs|benchmarks)/[^)#\s]+)(?:#([^)\s]+))?\)")
 HEADING = re.compile(r"^#{1,6} (.+)$", re.MULTILINE)
 #: Pages of the documentation written alongside this one; the README may link to them first.
 PENDING_PAGES = {
-    "docs/transfer.md",
     "docs/distributed.md",
-    "docs/reliability.md",
-    "docs/classic_control.md",
-    "docs/cli.md",
 }
 CODE_BLOCK = re.compile(r"^```.*?^```", re.MULTILINE | re.DOTALL)
 
