@@ -20,6 +20,7 @@ from centroid_gym.centroids import (
     transfer,
     visit_probability,
 )
+from centroid_gym.counts import Counts
 from centroid_gym.data import DatasetError, Demonstrations
 
 # Transfer metrics (evaluation): suboptimality, expected suboptimality, L1, violation.
@@ -64,6 +65,7 @@ __all__ = [
     "Centroid",
     "CentroidReward",
     "ConvergenceWarning",
+    "Counts",
     "DatasetError",
     "Demonstrations",
     "Estimate",

@@ -62,6 +62,7 @@ from centroid_gym._checks import (
     describe,
 )
 from centroid_gym.behavior import MODELS
+from centroid_gym.counts import Counts, _every_visit_counts, _first_visit_counts
 from centroid_gym.data import Demonstrations
 from centroid_gym.mdp import TabularMDP, check_mdp
 from centroid_gym.planning import plan, policy_transitions, support
@@ -76,12 +77,6 @@ __all__ = [
     "visit_probability",
 ]
 
-#: Transitions per block of the first-visit count (whole episodes; cache-sized).
-_FIRST_VISIT_BLOCK = 1 << 16
-#: Widest packed sort key of the first-visit count; wider keys take a lexicographic sort.
-_MAX_KEY_BITS = 63
-#: Transitions per block of the every-visit count.
-_COUNT_BLOCK = 1 << 16
 #: Target-state rows per block of :func:`visit_probability` (bounds its memory).
 _VISIT_BLOCK_ENTRIES = 1 << 22
 
@@ -269,88 +264,6 @@ def exact_centroid(mdp: TabularMDP, expert_policy: Any, *, model: str, pi_min: f
 
 
 # -- the estimators -----------------------------------------------------------------------
-def _every_visit_counts(demos: Demonstrations) -> np.ndarray:
-    """``N(s, a)`` over every occurrence: one bincount of ``s * A + a``, built in
-    cache-sized blocks so no index array of the dataset's size is ever allocated."""
-    S, A, T = demos.n_states, demos.n_actions, demos.n_transitions
-    states, actions = demos.states, demos.actions
-    counts = np.zeros(S * A, dtype=np.int64)
-    # Each block costs O(S * A) on top of its transitions: blocks of at least 4 S A.
-    block = max(_COUNT_BLOCK, 4 * S * A)
-    buf = np.empty(min(T, block), dtype=np.int64)
-    for i in range(0, T, block):
-        j = min(T, i + block)
-        idx = buf[: j - i]
-        np.multiply(states[i:j], A, out=idx)
-        idx += actions[i:j]
-        counts += np.bincount(idx, minlength=S * A)
-    return counts.reshape(S, A)
-
-
-def _bits(n: int) -> int:
-    """Bits needed to hold the integers ``0 .. n-1``."""
-    return max(1, (int(n) - 1).bit_length())
-
-
-def _first_visit_counts(demos: Demonstrations) -> np.ndarray:
-    """``N(s, a)`` of equation ``eq: def N sa``: per trajectory, only the action at the
-    first visit of each state.
-
-    Whole episodes are processed in cache-sized blocks. In a block, each transition is
-    packed into one int64 key ``(episode, state, time, action)``; after sorting, the
-    first key of each ``(episode, state)`` run is the first visit, and its low bits hold
-    the action. No Python loop over transitions or episodes, no random gathers.
-    """
-    S, A = demos.n_states, demos.n_actions
-    starts, lengths = demos.episode_starts, demos.episode_lengths
-    states, actions = demos.states, demos.actions
-    E = len(demos)
-    # Block boundaries on episode starts, about _FIRST_VISIT_BLOCK transitions apart.
-    cuts = np.unique(
-        np.concatenate([np.searchsorted(starts, np.arange(0, starts[-1], _FIRST_VISIT_BLOCK)), [E]])
-    )
-    ba, bs = _bits(A), _bits(S)
-    sa_index = np.empty(demos.n_transitions, dtype=np.int64)
-    n_first = 0
-    for e0, e1 in zip(cuts[:-1].tolist(), cuts[1:].tolist(), strict=True):
-        i, j = int(starts[e0]), int(starts[e1])
-        n = j - i
-        if n == 0:
-            continue
-        be, bt = _bits(e1 - e0), _bits(n)
-        s_blk, a_blk = states[i:j], actions[i:j]
-        if be + bs + bt + ba <= _MAX_KEY_BITS:
-            key = np.repeat(np.arange(e1 - e0, dtype=np.int64), lengths[e0:e1])
-            key <<= bs
-            key |= s_blk
-            key <<= bt
-            key |= np.arange(n, dtype=np.int64)
-            key <<= ba
-            key |= a_blk
-            key.sort()
-            group = key >> (bt + ba)  # (episode, state)
-            first = np.empty(n, dtype=bool)
-            first[0] = True
-            np.not_equal(group[1:], group[:-1], out=first[1:])
-            sel = key[first]
-            s_first = (sel >> (bt + ba)) & ((1 << bs) - 1)
-            a_first = sel & ((1 << ba) - 1)
-        else:  # keys too wide to pack (huge S or A): a stable lexicographic sort
-            ep = np.repeat(np.arange(e1 - e0, dtype=np.int64), lengths[e0:e1])
-            order = np.lexsort((np.arange(n), s_blk, ep))
-            ep_o, s_o = ep[order], s_blk[order]
-            first = np.empty(n, dtype=bool)
-            first[0] = True
-            first[1:] = (ep_o[1:] != ep_o[:-1]) | (s_o[1:] != s_o[:-1])
-            s_first, a_first = s_o[first], a_blk[order][first]
-        k = s_first.size
-        out = sa_index[n_first : n_first + k]
-        np.multiply(s_first, A, out=out)
-        out += a_first
-        n_first += k
-    return np.bincount(sa_index[:n_first], minlength=S * A).reshape(S, A)
-
-
 def _check_demos(demos: Any, *, name: str = "demos") -> Demonstrations:
     if not isinstance(demos, Demonstrations):
         raise TypeError(f"{name} must be a Demonstrations, got {describe(demos)}")
@@ -362,10 +275,11 @@ def _check_demos(demos: Any, *, name: str = "demos") -> Demonstrations:
 
 
 def estimate_centroid(
-    demos: Demonstrations, *, model: str, pi_min: float = 1e-6, first_visit: bool = False
+    demos: Demonstrations | Counts, *, model: str, pi_min: float = 1e-6, first_visit: bool = False
 ) -> Centroid:
     """The centroid estimated from demonstrations (Algorithms ``alg: opt``,
-    ``alg: mce``, ``alg: birl``).
+    ``alg: mce``, ``alg: birl``), or from their :class:`~centroid_gym.Counts` (the same
+    result, exactly: the estimators read nothing else).
 
     With counts ``N(s, a)`` and ``N(s) = sum_a N(s, a)``:
 
@@ -378,7 +292,7 @@ def estimate_centroid(
       entry is exactly 0), ``log pi_min`` where ``N(s) = 0``.
 
     Args:
-        demos: the expert's trajectories.
+        demos: the expert's trajectories, or their counts.
         model: ``"opt"``, ``"mce"`` or ``"birl"``.
         pi_min: the clipping threshold ``pi_min'`` in ``(0, 1]``.
         first_visit: count only each state's first visit in each trajectory (equation
@@ -390,15 +304,22 @@ def estimate_centroid(
 
     Raises:
         ValueError, TypeError: on an unknown model, ``pi_min`` outside ``(0, 1]``, or
-            demonstrations that are not a :class:`~centroid_gym.Demonstrations` or hold
-            no transition.
+            demonstrations that are not a :class:`~centroid_gym.Demonstrations` (or
+            :class:`~centroid_gym.Counts`) or hold no transition.
     """
-    demos = _check_demos(demos)
+    if isinstance(demos, Counts):
+        if demos.n_transitions == 0:
+            raise ValueError(f"demos must count at least one transition, got {demos!r}")
+    else:
+        demos = _check_demos(demos)
     model = check_choice(model, MODELS, name="model")
     pi_min = _check_pi_min(pi_min)
     if not isinstance(first_visit, bool | np.bool_):
         raise TypeError(f"first_visit must be a bool, got {describe(first_visit)}")
-    counts = _first_visit_counts(demos) if first_visit else _every_visit_counts(demos)
+    if isinstance(demos, Counts):
+        counts = np.array(demos.table(first_visit=bool(first_visit)))
+    else:
+        counts = _first_visit_counts(demos) if first_visit else _every_visit_counts(demos)
     n_s = counts.sum(axis=1)
     sup = n_s > 0
     freq = counts / np.maximum(1, n_s)[:, None]
@@ -417,7 +338,7 @@ def estimate_centroid(
         pi_min=pi_min,
         first_visit=bool(first_visit),
         exact=False,
-        n_episodes=len(demos),
+        n_episodes=demos.n_episodes if isinstance(demos, Counts) else len(demos),
     )
 
 

@@ -9,6 +9,7 @@ import pytest
 
 import centroid_gym as cg
 from centroid_gym import centroids as cmod
+from centroid_gym import counts as kmod
 
 # -- helpers -------------------------------------------------------------------------------
 
@@ -248,13 +249,13 @@ def test_first_visit_matches_reference_across_blocks_and_fallback(monkeypatch):
     )
     ref = first_visit_reference(demos)
     np.testing.assert_array_equal(cg.estimate_centroid(demos, model="opt", first_visit=True).counts, ref)
-    monkeypatch.setattr(cmod, "_FIRST_VISIT_BLOCK", 37)  # many blocks, episodes never split
-    monkeypatch.setattr(cmod, "_COUNT_BLOCK", 41)
+    monkeypatch.setattr(kmod, "_FIRST_VISIT_BLOCK", 37)  # many blocks, episodes never split
+    monkeypatch.setattr(kmod, "_COUNT_BLOCK", 41)
     np.testing.assert_array_equal(cg.estimate_centroid(demos, model="opt", first_visit=True).counts, ref)
     every = np.zeros((12, 3), dtype=np.int64)
     np.add.at(every, (demos.states, demos.actions), 1)
     np.testing.assert_array_equal(cg.estimate_centroid(demos, model="opt").counts, every)
-    monkeypatch.setattr(cmod, "_MAX_KEY_BITS", 0)  # force the lexicographic-sort path
+    monkeypatch.setattr(kmod, "_MAX_KEY_BITS", 0)  # force the lexicographic-sort path
     np.testing.assert_array_equal(cg.estimate_centroid(demos, model="opt", first_visit=True).counts, ref)
 
 
