@@ -18,7 +18,8 @@ venv: $(STAMP)
 
 test: $(STAMP)
 	# One BLAS thread per test worker: two workers on two cores, no oversubscription.
-	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 $(BIN)/python -m pytest -n 2 $(PYTEST_ARGS)
+	# loadgroup: the Ray tests (one xdist group) share one worker, so Ray starts once.
+	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 $(BIN)/python -m pytest -n 2 --dist loadgroup $(PYTEST_ARGS)
 
 demo: $(STAMP)
 	$(BIN)/centroid-gym demo --out demo-output

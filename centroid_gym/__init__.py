@@ -22,6 +22,7 @@ from centroid_gym.centroids import (
 )
 from centroid_gym.counts import Counts
 from centroid_gym.data import DatasetError, Demonstrations
+from centroid_gym.distributed import collect_counts, collect_shards
 
 # Transfer metrics (evaluation): suboptimality, expected suboptimality, L1, violation.
 from centroid_gym.evaluation import (
@@ -54,6 +55,7 @@ from centroid_gym.planning import (
 )
 from centroid_gym.recording import ExpertRecorder, collect, sample_demonstrations
 from centroid_gym.states import state_mapper
+from centroid_gym.sweep import JobResult, run_sweep
 from centroid_gym.wrappers import CentroidReward
 
 try:
@@ -70,12 +72,15 @@ __all__ = [
     "Demonstrations",
     "Estimate",
     "ExpertRecorder",
+    "JobResult",
     "QLearning",
     "TabularMDP",
     "TabularModel",
     "__version__",
     "boltzmann_policy",
     "collect",
+    "collect_counts",
+    "collect_shards",
     "constrained_plan",
     "constraint_violation",
     "estimate_centroid",
@@ -93,6 +98,7 @@ __all__ = [
     "policy_from_occupancy",
     "policy_transitions",
     "policy_value",
+    "run_sweep",
     "sample_bound",
     "sample_demonstrations",
     "sample_feasible_rewards",

@@ -237,6 +237,9 @@ def collect(
     n_states: int | None = None,
     deterministic: bool = True,
     metadata: dict | None = None,
+    workers: int | None = None,
+    backend: str = "serial",
+    address: str | None = None,
 ) -> Demonstrations:
     """``n_episodes`` expert episodes in ``env``, recorded through :class:`ExpertRecorder`.
 
@@ -269,6 +272,14 @@ def collect(
             :class:`ExpertRecorder`).
         deterministic: for Stable-Baselines3 models, take the most likely action.
         metadata: extra JSON-able metadata (how the expert was made, for one).
+        workers, backend, address: given any of them (``workers`` not ``None``, or
+            ``backend="ray"``), the episodes are collected in shards of
+            :data:`~centroid_gym.distributed.DEFAULT_EPISODES_PER_SHARD`, each with its
+            own seed from ``SeedSequence(seed)``, serially or on ``workers`` Ray workers
+            (``address``: ``None`` starts a local Ray, ``"auto"`` or ``"ray://..."``
+            joins a cluster): the result is the same for every ``workers`` and backend
+            (see :func:`~centroid_gym.distributed.collect_shards`), though not the same
+            episodes as the single-stream default.
 
     Returns:
         :class:`~centroid_gym.Demonstrations` with metadata ``env_id``, ``env_spec``,
@@ -280,6 +291,14 @@ def collect(
             not distributions, a policy of no known kind, an action out of range, or a
             state out of range.
     """
+    if workers is not None or backend != "serial" or address is not None:
+        from centroid_gym.distributed import collect_shards
+
+        return collect_shards(  # type: ignore[return-value]
+            env, policy, n_episodes=n_episodes, horizon=horizon, seed=seed, progress=progress,
+            state_fn=state_fn, n_states=n_states, deterministic=deterministic, metadata=metadata,
+            workers=workers, backend=backend, address=address,
+        )
     n_episodes = check_int(n_episodes, name="n_episodes", minimum=1)
     if horizon is not None:
         horizon = check_int(horizon, name="horizon", minimum=1)

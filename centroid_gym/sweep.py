@@ -1,0 +1,371 @@
+"""One runner for sweeps of independent jobs, on this process or on a Ray cluster.
+
+A benchmark that is a list of independent jobs (scenarios x seeds x methods, datasets
+of a sample-complexity curve, agents trained on a recovered reward) writes them as
+
+* ``fn``: an importable top-level function taking one JSON-able ``dict`` (the job) and
+  returning a JSON-able ``dict`` (its result), and
+* ``jobs``: a list of such dicts,
+
+then calls :func:`run_sweep` and builds its tables from the results, which come back in
+job order whatever the order in which they finished::
+
+    from centroid_gym.sweep import run_sweep
+
+    def one_seed(job: dict) -> dict:          # top level of an importable module
+        return {"loss": float(job["seed"]) ** 2}
+
+    jobs = [{"seed": s} for s in range(100)]
+    results = run_sweep(one_seed, jobs, out_dir="results/sweep", backend="ray", workers=8)
+    table = [(r.job["seed"], r.result["loss"]) if r.ok else (r.job["seed"], r.error) for r in results]
+
+Backends: ``"serial"`` (the default; no Ray needed) runs the jobs one after the other in
+this process; ``"ray"`` runs each job as a Ray task (``address=None`` starts a local Ray
+on this machine, ``"auto"`` joins the cluster started with ``ray start`` here, and
+``"ray://head:10001"`` joins a remote cluster through Ray Client; a Ray already
+connected in this process is used as it is). A deterministic ``fn`` gives the same
+results on both, so tables built from them are the same bytes.
+
+Faults:
+
+* each job has a stable key (its ``"key"`` entry, else a hash of its canonical JSON);
+  with ``out_dir``, a finished job's record is written atomically to
+  ``out_dir/<key>.json`` as soon as it completes, and a rerun with the same ``out_dir``
+  skips the jobs already done (a killed driver resumes where it stopped);
+* a job that raises is reported as failed with its error (it is not retried: a
+  deterministic function fails again), on both backends;
+* under Ray, a job whose worker process dies is retried up to ``max_retries`` times;
+  if it still fails it is reported as failed with Ray's error. No job is ever dropped:
+  the result list has one entry per job.
+
+One progress bar counts the jobs done out of the total, and the failures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import os
+import re
+import time
+import traceback
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from centroid_gym._checks import check_choice, check_int, describe
+from centroid_gym._io import atomic_open
+
+__all__ = ["BACKENDS", "JobResult", "add_sweep_arguments", "import_ray", "job_key", "run_sweep",
+           "sweep_options"]
+
+#: The backends of :func:`run_sweep` (and of :func:`~centroid_gym.collect`).
+BACKENDS = ("serial", "ray")
+#: Explicit job keys: file-name safe.
+_KEY = re.compile(r"[A-Za-z0-9._-]{1,128}")
+#: In-flight Ray tasks per available CPU when ``workers`` is not given.
+_INFLIGHT_PER_CPU = 2
+#: Version of the records written to ``out_dir``.
+_RECORD_VERSION = 1
+
+
+@dataclass(frozen=True)
+class JobResult:
+    """What became of one job of a sweep."""
+
+    key: str
+    """The job's stable key (the name of its record ``<key>.json`` in ``out_dir``)."""
+    job: dict
+    """The job, as the function received it (after a JSON round trip)."""
+    status: str
+    """``"done"`` or ``"failed"``."""
+    result: dict | None
+    """The function's result (after a JSON round trip), ``None`` when failed."""
+    error: str | None
+    """``"ExceptionType: message"`` when failed (the worker's death, under Ray, after its
+    retries), else ``None``."""
+    traceback: str | None
+    """The formatted traceback of a job that raised, else ``None``."""
+    seconds: float
+    """Wall time of the job's last attempt on its worker (0 when Ray lost the worker)."""
+    resumed: bool
+    """Whether the result was read back from ``out_dir`` instead of being computed."""
+
+    @property
+    def ok(self) -> bool:
+        """Whether the job finished."""
+        return self.status == "done"
+
+
+# -- keys and records ----------------------------------------------------------------------
+def _canonical(job: Any, *, name: str) -> str:
+    if not isinstance(job, Mapping):
+        raise TypeError(f"{name} must be a dict (a JSON object), got {describe(job)}")
+    try:
+        return json.dumps(job, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        msg = f"{name} must be JSON-able (str keys; numbers, strings, lists, dicts): {exc}"
+        raise TypeError(msg) from None
+
+
+def job_key(job: Mapping[str, Any]) -> str:
+    """The stable key of ``job``: its ``"key"`` entry (a string of letters, digits,
+    ``.``, ``_`` or ``-``), else the first 20 hex digits of the SHA-256 of its canonical
+    JSON (sorted keys, no spaces), so equal jobs have equal keys on every machine."""
+    text = _canonical(job, name="job")
+    if "key" in job:
+        key = job["key"]
+        if not isinstance(key, str) or not _KEY.fullmatch(key):
+            raise ValueError(
+                f"job['key'] must be 1-128 letters, digits, '.', '_' or '-', got {key!r}"
+            )
+        return key
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:20]
+
+
+def _fn_name(fn: Any) -> str:
+    if not callable(fn):
+        raise TypeError(f"fn must be a callable, got {describe(fn)}")
+    module, qual = getattr(fn, "__module__", None), getattr(fn, "__qualname__", None)
+    if not module or not qual or "<" in qual:
+        raise TypeError(
+            "fn must be a top-level function of an importable module (its results are filed "
+            f"under its name, and Ray workers import it), got {fn!r}"
+        )
+    return f"{module}:{qual}"
+
+
+def _run_job(fn: Callable[[dict], Any], job: dict) -> dict[str, Any]:
+    """Run one job; every exception becomes a failed record (runs on the worker)."""
+    t0 = time.perf_counter()
+    try:
+        out = fn(job)
+        if not isinstance(out, Mapping):
+            raise TypeError(f"the job function must return a dict, got {describe(out)}")
+        result = json.loads(json.dumps(out, sort_keys=True))  # JSON-able, and canonical
+        return {"status": "done", "result": result, "error": None, "traceback": None,
+                "seconds": time.perf_counter() - t0}
+    except Exception as exc:
+        return {"status": "failed", "result": None, "error": f"{type(exc).__name__}: {exc}",
+                "traceback": traceback.format_exc(), "seconds": time.perf_counter() - t0}
+
+
+def _read_record(path: Path, fn_name: str, key: str, job: dict) -> dict | None:
+    try:
+        record = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return None  # unreadable: computed again (records are written whole, so rare)
+    if not isinstance(record, dict) or record.get("status") != "done" or "result" not in record:
+        return None
+    if record.get("job") != job or record.get("fn") != fn_name:
+        raise ValueError(
+            f"out_dir holds a record {path.name} of another sweep (fn {record.get('fn')!r}, job "
+            f"{record.get('job')!r}) under the key of job {job!r} of {fn_name}: use another out_dir"
+        )
+    return record
+
+
+def _write_record(path: Path, fn_name: str, key: str, job: dict, record: dict) -> None:
+    payload = {"version": _RECORD_VERSION, "fn": fn_name, "key": key, "job": job, **record}
+    with atomic_open(path, "w") as fh:
+        json.dump(payload, fh, sort_keys=True, indent=1)
+        fh.write("\n")
+
+
+# -- Ray -----------------------------------------------------------------------------------
+def import_ray() -> Any:
+    """The ``ray`` module, or an ``ImportError`` that says how to install it."""
+    try:
+        import ray
+    except ImportError as exc:
+        raise ImportError(
+            "backend='ray' needs Ray, which is not installed: pip install 'centroid-gym[distributed]'"
+        ) from exc
+    return ray
+
+
+def _connect(address: str | None, workers: int | None) -> Any:
+    """Ray, connected: the session already open in this process, else a new one."""
+    ray = import_ray()
+    if not ray.is_initialized():
+        if address is None:  # a fresh local instance, never someone else's
+            ray.init(address="local", num_cpus=workers, include_dashboard=False, log_to_driver=True)
+        else:
+            ray.init(address=address, log_to_driver=True)
+    return ray
+
+
+def _check_options(backend: Any, address: Any, workers: Any) -> tuple[str, str | None, int | None]:
+    backend = check_choice(backend, BACKENDS, name="backend")
+    if address is not None and not isinstance(address, str):
+        raise TypeError(f"address must be None, 'auto' or a Ray address string, got {describe(address)}")
+    if address is not None and backend != "ray":
+        raise ValueError(f"address is for backend='ray', got address={address!r} with backend={backend!r}")
+    if workers is not None:
+        workers = check_int(workers, name="workers", minimum=1)
+    return backend, address, workers
+
+
+def _ray_map(
+    fn: Callable[[dict], Any],
+    jobs: Sequence[dict],
+    done: Callable[[int, dict], None],
+    *,
+    address: str | None,
+    workers: int | None,
+    max_retries: int,
+) -> None:
+    """Run ``jobs`` as Ray tasks; call ``done(i, record)`` as each one completes."""
+    ray = _connect(address, workers)
+    task = ray.remote(num_cpus=1, max_retries=max_retries, retry_exceptions=False)(_run_job)
+    fn_ref = ray.put(fn)  # serialised once, not once per job
+    limit = workers or max(1, _INFLIGHT_PER_CPU * math.ceil(ray.cluster_resources().get("CPU", 1)))
+    inflight: dict[Any, int] = {}
+    todo = iter(range(len(jobs)))
+    try:
+        while True:
+            for i in todo:
+                inflight[task.remote(fn_ref, jobs[i])] = i
+                if len(inflight) >= limit:
+                    break
+            if not inflight:
+                return
+            ready, _ = ray.wait(list(inflight), num_returns=1)
+            for ref in ready:
+                i = inflight.pop(ref)
+                try:
+                    record = ray.get(ref)
+                except ray.exceptions.RayError as exc:  # the worker died, even after retries
+                    first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+                    record = {"status": "failed", "result": None,
+                              "error": f"{type(exc).__name__}: {first} (after max_retries={max_retries})",
+                              "traceback": str(exc), "seconds": 0.0}
+                done(i, record)
+    except BaseException:
+        for ref in inflight:  # an interrupted driver leaves no work running
+            try:
+                ray.cancel(ref, force=True)
+            except Exception:
+                pass
+        raise
+
+
+# -- the runner ----------------------------------------------------------------------------
+def run_sweep(
+    fn: Callable[[dict], dict],
+    jobs: Sequence[Mapping[str, Any]],
+    *,
+    out_dir: str | os.PathLike[str] | None = None,
+    backend: str = "serial",
+    address: str | None = None,
+    workers: int | None = None,
+    max_retries: int = 2,
+    progress: bool | None = None,
+) -> list[JobResult]:
+    """Run ``fn(job)`` for every job; return one :class:`JobResult` per job, in job order.
+
+    Args:
+        fn: a top-level function of an importable module, ``fn(job: dict) -> dict``
+            (JSON-able in, JSON-able out). Under Ray it runs on the workers, which must
+            be able to import its module (and ``centroid_gym``).
+        jobs: the jobs, JSON-able dicts; keys (see :func:`job_key`) must be unique.
+        out_dir: a folder for the records ``<key>.json`` of finished jobs (created if
+            missing); jobs already recorded there are not run again. ``None``: nothing
+            is written and nothing skipped.
+        backend: ``"serial"`` or ``"ray"``.
+        address: Ray only: ``None`` starts a local Ray on this machine (with ``workers``
+            CPUs, default all), ``"auto"`` joins the cluster started by ``ray start`` on
+            this machine, ``"ray://host:port"`` a remote cluster. Ignored if this process
+            is already connected to Ray.
+        workers: Ray only: at most this many jobs run at a time (default: twice the
+            cluster's CPUs are kept queued, each job taking one CPU).
+        max_retries: Ray only: how many times a job whose worker died is run again.
+        progress: a progress bar (jobs done / total, failures) on stderr; ``None``: only
+            when stderr is a terminal.
+
+    Returns:
+        ``[JobResult, ...]``, ``results[i]`` for ``jobs[i]``. Failed jobs are there too,
+        with ``status == "failed"`` and their error; they are not recorded in
+        ``out_dir``, so a rerun tries them again.
+
+    Raises:
+        TypeError, ValueError: on a bad argument (naming it), a job that is not JSON-able,
+            duplicate job keys, or an ``out_dir`` record of another sweep under a key.
+        ImportError: on ``backend="ray"`` without Ray installed (saying how to install it).
+    """
+    fn_name = _fn_name(fn)
+    backend, address, workers = _check_options(backend, address, workers)
+    max_retries = check_int(max_retries, name="max_retries", minimum=0)
+    if progress is not None and not isinstance(progress, bool):
+        raise TypeError(f"progress must be a bool or None, got {describe(progress)}")
+    if isinstance(jobs, str | bytes | Mapping) or not isinstance(jobs, Sequence):
+        raise TypeError(f"jobs must be a list of dicts, got {describe(jobs)}")
+    canon = [json.loads(_canonical(job, name=f"jobs[{i}]")) for i, job in enumerate(jobs)]
+    keys = [job_key(job) for job in canon]
+    seen: dict[str, int] = {}
+    for i, key in enumerate(keys):
+        if key in seen:
+            msg = f"jobs[{seen[key]}] and jobs[{i}] have the same key {key!r}; keys must be unique"
+            raise ValueError(msg)
+        seen[key] = i
+    if backend == "ray":
+        import_ray()  # fail before anything is read or written
+    folder = None if out_dir is None else Path(out_dir)
+    if folder is not None:
+        folder.mkdir(parents=True, exist_ok=True)
+
+    results: list[JobResult | None] = [None] * len(canon)
+    for i, (key, job) in enumerate(zip(keys, canon, strict=True)):
+        record = None if folder is None else _read_record(folder / f"{key}.json", fn_name, key, job)
+        if record is not None:
+            results[i] = JobResult(key=key, job=job, status="done", result=record["result"], error=None,
+                                   traceback=None, seconds=float(record.get("seconds", 0.0)), resumed=True)
+    todo = [i for i, r in enumerate(results) if r is None]
+
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=len(canon), initial=len(canon) - len(todo), desc="sweep", unit="job",
+               disable=None if progress is None else not progress, leave=False)
+    failures = 0
+
+    def done(j: int, record: dict) -> None:
+        nonlocal failures
+        i = todo[j]
+        if record["status"] == "done" and folder is not None:
+            _write_record(folder / f"{keys[i]}.json", fn_name, keys[i], canon[i], record)
+        results[i] = JobResult(key=keys[i], job=canon[i], resumed=False, **record)
+        if record["status"] != "done":
+            failures += 1
+            bar.set_postfix(failed=failures)
+        bar.update(1)
+
+    try:
+        pending = [canon[i] for i in todo]
+        if backend == "serial":
+            for j, job in enumerate(pending):
+                done(j, _run_job(fn, job))
+        elif pending:
+            _ray_map(fn, pending, done, address=address, workers=workers, max_retries=max_retries)
+    finally:
+        bar.close()
+    return [r for r in results if r is not None]
+
+
+# -- command lines -------------------------------------------------------------------------
+def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``--backend {serial,ray}``, ``--address`` and ``--workers`` to a benchmark's
+    command line (read them back with :func:`sweep_options`)."""
+    parser.add_argument("--backend", choices=BACKENDS, default="serial", help="where the jobs run")
+    parser.add_argument("--address", default=None,
+                        help="Ray cluster to join: 'auto' or ray://HOST:PORT (default: a local Ray)")
+    parser.add_argument("--workers", type=int, default=None, help="jobs running at a time (Ray)")
+
+
+def sweep_options(args: argparse.Namespace) -> dict[str, Any]:
+    """``{"backend", "address", "workers"}`` from the arguments of :func:`add_sweep_arguments`."""
+    return {"backend": args.backend, "address": args.address, "workers": args.workers}
