@@ -67,7 +67,7 @@ def test_bad_options_name_themselves():
         cg.collect(env, pi, n_episodes=3, workers=0)
     with pytest.raises(ValueError, match="address is for backend='ray'"):
         cg.collect(env, pi, n_episodes=3, address="auto")
-    with pytest.raises(TypeError, match="env must be a gymnasium.Env"):
+    with pytest.raises(TypeError, match=r"env must be a gymnasium\.Env"):
         cg.collect_shards("FrozenLake-v1", pi, n_episodes=3)
     with pytest.raises(ValueError, match="policy"):
         cg.collect(env, np.ones((3, 4)), n_episodes=3, workers=1)
