@@ -20,6 +20,11 @@ Measured, over independent datasets per N:
   ``max V(r) - V^{pi_hat}(r)`` under the exact centroid r, beside the bound
   ``2 epsilon(N) / (1 - gamma')`` that ``prop: bound diff r`` gives.
 
+Each (model, N, dataset) is one job of the sweep runner (``centroid_gym.sweep``), with its
+own seed, so ``--backend ray [--address ADDR] [--workers K]`` runs them on Ray and gives
+the same table as the default serial run; ``--out-jobs DIR`` keeps one record per job
+there and a rerun skips the jobs already done.
+
 Writes benchmarks/results/sample_complexity.md and sample_complexity.png.
 """
 
@@ -35,15 +40,17 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
-from tqdm.auto import tqdm
 
 import centroid_gym as cg
+from centroid_gym._io import atomic_open
 from centroid_gym.centroids import estimate_centroid, exact_centroid, sample_bound, visit_probability
 from centroid_gym.evaluation import policy_value
 from centroid_gym.plotting import save_figure
+from centroid_gym.sweep import add_sweep_arguments, run_sweep, sweep_options
 
 RESULTS = Path(__file__).resolve().parent / "results"
 DELTA = 0.1
+MODELS = ("opt", "mce", "birl")
 
 
 def grid(reversed_: bool) -> cg.TabularModel:
@@ -76,34 +83,85 @@ def sample_demos(mdp: cg.TabularMDP, policy: np.ndarray, n: int, horizon: int, r
     )
 
 
+#: The setting, built once per process (on the driver and on each Ray worker).
+_SETTING: dict = {}
+
+
+def setting() -> dict:
+    """Source and target models, H, the experts, p_min^H and per model its exact
+    centroid, pi_min' and the best value in the target under it."""
+    if not _SETTING:
+        source, target = grid(False), grid(True)
+        mdp, H, target_mdp = source.mdp, source.mdp.n_states, target.mdp
+        experts = {
+            "opt": cg.expert_policy(mdp, source.reward, model="opt"),
+            "mce": cg.expert_policy(mdp, source.reward, model="mce", temperature=1.0),
+            "birl": cg.expert_policy(mdp, source.reward, model="birl", temperature=1.0),
+        }
+        per_model = {}
+        for model, pi in experts.items():
+            pi_min = float(pi[cg.support(mdp, pi)].min()) if model != "opt" else 1e-6
+            exact = exact_centroid(mdp, pi, model=model, pi_min=pi_min)
+            best = cg.plan(target_mdp, exact.reward)
+            per_model[model] = {
+                "pi": pi, "pi_min": pi_min, "exact": exact,
+                "v_best": policy_value(target_mdp, best, exact.reward),
+                "p_min": float(visit_probability(mdp, pi, horizon=H)[cg.support(mdp, pi)].min()),
+            }
+        _SETTING.update(mdp=mdp, H=H, target_mdp=target_mdp, per_model=per_model)
+    return _SETTING
+
+
+def dataset_job(job: dict) -> dict:
+    """One job: dataset ``rep`` of ``N`` trajectories for ``model``; its estimation
+    error (OPT: 1.0 on exact recovery) and transfer loss."""
+    model, N, rep = job["model"], int(job["N"]), int(job["rep"])
+    st = setting()
+    m = st["per_model"][model]
+    rng = np.random.default_rng([*b"sample-complexity", MODELS.index(model), N, rep])
+    demos = sample_demos(st["mdp"], m["pi"], N, st["H"], rng)
+    est = estimate_centroid(demos, model=model, pi_min=m["pi_min"], first_visit=True)
+    exact = m["exact"]
+    if model == "opt":
+        err = float(np.array_equal(est.reward, exact.reward))
+    else:
+        err = float(np.abs(est.reward - exact.reward).max())
+    pi_hat = cg.plan(st["target_mdp"], est.reward)
+    return {"err": err, "loss": float(m["v_best"] - policy_value(st["target_mdp"], pi_hat, exact.reward))}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--out", default=str(RESULTS))
+    parser.add_argument("--out-jobs", default=None, help="folder of per-job records (resumable)")
+    add_sweep_arguments(parser)
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     Ns = np.array([10, 30, 100, 300, 1000, 3000] + ([] if args.quick else [10000, 30000]))
     reps = 6 if args.quick else 20
-    source, target = grid(False), grid(True)
-    mdp, H = source.mdp, source.mdp.n_states
-    target_mdp = target.mdp
     t0 = time.perf_counter()
+    st = setting()
+    mdp, H, target_mdp = st["mdp"], st["H"], st["target_mdp"]
+    p_min = {m: st["per_model"][m]["p_min"] for m in MODELS}
 
-    experts = {
-        "opt": cg.expert_policy(mdp, source.reward, model="opt"),
-        "mce": cg.expert_policy(mdp, source.reward, model="mce", temperature=1.0),
-        "birl": cg.expert_policy(mdp, source.reward, model="birl", temperature=1.0),
-    }
-    p_min = {}
-    for m, pi in experts.items():
-        p_min[m] = float(visit_probability(mdp, pi, horizon=H)[cg.support(mdp, pi)].min())
+    jobs = [{"model": m, "N": int(N), "rep": r} for m in MODELS for N in Ns for r in range(reps)]
+    results = run_sweep(dataset_job, jobs, out_dir=args.out_jobs, progress=sys.stderr.isatty(),
+                        **sweep_options(args))
+    failed = [r for r in results if not r.ok]
+    if failed:
+        for r in failed:
+            print(f"job {r.job} failed: {r.error}", file=sys.stderr)
+        return 1
+    by_job = {(r.job["model"], r.job["N"]): [] for r in results}
+    for r in results:
+        by_job[(r.job["model"], r.job["N"])].append(r.result)
+
     rows, curves = [], {}
-    for model, pi in experts.items():
-        pi_min = float(pi[cg.support(mdp, pi)].min()) if model != "opt" else 1e-6
-        exact = exact_centroid(mdp, pi, model=model, pi_min=pi_min)
-        best = cg.plan(target_mdp, exact.reward)
-        v_best = policy_value(target_mdp, best, exact.reward)
+    for model in MODELS:
+        pi, pi_min = st["per_model"][model]["pi"], st["per_model"][model]["pi_min"]
+        exact = st["per_model"][model]["exact"]
         if model == "opt":
             n_sup = int(exact.support.sum())
             bound = np.clip(1.0 - n_sup * np.exp(-Ns * p_min[model]), 0.0, 1.0)
@@ -113,19 +171,9 @@ def main(argv: list[str] | None = None) -> int:
             n_half = sample_bound(mdp, pi, model=model, horizon=H, delta=DELTA, epsilon=0.5, pi_min=pi_min)
             eps_bound = 0.5 * np.sqrt(n_half / Ns)
         measured, loss = [], []
-        rng = np.random.default_rng([*b"sample-complexity", len(model)])
-        for N in tqdm(Ns, desc=model, file=sys.stderr):
-            errs, losses = [], []
-            for _ in range(reps):
-                demos = sample_demos(mdp, pi, int(N), H, rng)
-                est = estimate_centroid(demos, model=model, pi_min=pi_min, first_visit=True)
-                errs.append(
-                    float(np.array_equal(est.reward, exact.reward))
-                    if model == "opt"
-                    else float(np.abs(est.reward - exact.reward).max())
-                )
-                pi_hat = cg.plan(target_mdp, est.reward)
-                losses.append(v_best - policy_value(target_mdp, pi_hat, exact.reward))
+        for N in Ns:
+            errs = [x["err"] for x in by_job[(model, int(N))]]
+            losses = [x["loss"] for x in by_job[(model, int(N))]]
             measured.append(np.mean(errs) if model == "opt" else np.quantile(errs, 1 - DELTA))
             loss.append(np.quantile(losses, 1 - DELTA))
         curves[model] = (np.array(measured), np.array(loss), bound if model == "opt" else eps_bound)
@@ -170,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
         "3x3 grid, slip 0.2, gamma 0.9, H = S = 9, first-visit counts, "
         f"{reps} datasets per N, delta = {DELTA}; p_min^H: "
         + ", ".join(f"{k.upper()} {v:.3f}" for k, v in p_min.items())
-        + f". {time.perf_counter() - t0:.0f} s in all.",
+        + ". Each dataset has its own seed, so the table is the same whatever backend ran the jobs.",
         "",
         "OPT: *measured* is the frequency of exact recovery, *bound* the probability that "
         "`thr: sample OPT` guarantees. MCE, BIRL: *measured* is the 90% quantile of the sup-norm "
@@ -183,10 +231,10 @@ def main(argv: list[str] | None = None) -> int:
         *("| " + " | ".join(map(str, r)) + " |" for r in rows),
         "",
     ]
-    tmp = out / "sample_complexity.md.tmp"
-    tmp.write_text("\n".join(lines))
-    tmp.replace(out / "sample_complexity.md")
+    with atomic_open(out / "sample_complexity.md", "w") as fh:
+        fh.write("\n".join(lines))
     print("\n".join(lines))
+    print(f"{len(jobs)} jobs, {time.perf_counter() - t0:.1f} s in all ({args.backend})")
     return 0
 
 

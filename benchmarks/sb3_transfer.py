@@ -37,7 +37,10 @@ expert's actions (moving along the top row into the wall) and never reaches the 
 goal: its true return is about 0, like every agent trained on the same reward. The
 table reports that too; it is a property of the method, not of the agents.
 
-Torch runs on one thread: the networks are small and the cores shared.
+Torch runs on one thread: the networks are small and the cores shared. Each (model,
+agent) pair is one job of the sweep runner (``centroid_gym.sweep``): ``--backend ray
+[--address ADDR] [--workers K]`` trains the agents in parallel on Ray, and ``--out-jobs
+DIR`` keeps one record per finished agent (a rerun skips them).
 """
 
 from __future__ import annotations
@@ -57,6 +60,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _timing import RESULTS_DIR, format_table, save_figure, write_markdown
 
 import centroid_gym as cg
+from centroid_gym.sweep import add_sweep_arguments, run_sweep, sweep_options
 
 GAMMA = 0.95
 
@@ -92,8 +96,9 @@ def agents(steps: int, seed: int) -> dict:
     }
 
 
-def run_model(model: str, size: int, steps: int, seed: int) -> tuple[list[list[str]], dict, tuple]:
-    """Rows of the table and ``{agent: (ratio or None, normalised)}`` for one model."""
+def scenario(model: str, size: int, seed: int) -> dict:
+    """The expert's centroid and the target: everything but the agents' training."""
+
     start = (size // 2 + 1, size // 5)  # off the OPT expert's path (top row, last column)
     source = gym.make("centroid_gym/GridWorld-v0", size=size)
     mdp, true_reward, _ = cg.TabularMDP.from_env(source, gamma=GAMMA)
@@ -111,8 +116,38 @@ def run_model(model: str, size: int, steps: int, seed: int) -> tuple[list[list[s
     # The OPT expert's support is its path; the BIRL expert splits between the tied
     # shortest moves (right and down) and visits nearly every cell, the start included.
     assert model != "opt" or not on_support
-    label = f"{model.upper()} (start {'on' if on_support else 'off'} support)"
     assert not target.terminal.any()  # so the printed form is the library's + 1 / (1 - gamma)
+    return {"centroid": centroid, "make_target": make_target, "target": target, "target_true": target_true,
+            "on_support": on_support}
+
+
+def agent_job(job: dict) -> dict:
+    """One job of the sweep: agent ``job["agent"]`` trained on the centroid reward of
+    ``job["model"]`` in the reversed grid; its exact values and the Monitor's returns."""
+    torch.set_num_threads(1)  # on every worker: the networks are small and the cores shared
+    sc = scenario(job["model"], job["size"], job["seed"])
+    monitor = Monitor(sc["make_target"]())
+    env = cg.CentroidReward(monitor, sc["centroid"])
+    t = time.perf_counter()
+    pi = agents(job["steps"], job["seed"])[job["agent"]](env)
+    seconds = time.perf_counter() - t
+    true_returns = monitor.get_episode_rewards()
+    return {
+        "v": value(sc["target"], pi, sc["centroid"].reward),
+        "v_true": value(sc["target"], pi, sc["target_true"]),
+        "monitor_last20": float(np.mean(true_returns[-20:])) if true_returns else None,
+        "seconds": seconds,
+    }
+
+
+def run_model(
+    model: str, size: int, steps: int, seed: int, results: dict
+) -> tuple[list[list[str]], dict, tuple]:
+    """Rows of the table and ``{agent: (ratio or None, normalised)}`` for one model, from
+    the agents' ``results`` (``{agent: agent_job result}``)."""
+    sc = scenario(model, size, seed)
+    centroid, target, target_true = sc["centroid"], sc["target"], sc["target_true"]
+    label = f"{model.upper()} (start {'on' if sc['on_support'] else 'off'} support)"
     # Value of the theorem's printed form minus the library's (OPT only; BIRL is unshifted).
     shift = 1.0 / (1.0 - GAMMA) if model == "opt" else 0.0
     planned = cg.plan(target, centroid)
@@ -127,22 +162,16 @@ def run_model(model: str, size: int, steps: int, seed: int) -> tuple[list[list[s
 
     rows = [
         [label, "planned (plan on centroid)", "-", f"{v_plan:.3f}", f"{v_plan + shift:.3f}",
-         ratio_cell(v_plan)[1], "1.000", f"{value(target, planned, target_true):.3f}", "-", "-"],
+         ratio_cell(v_plan)[1], "1.000", f"{value(target, planned, target_true):.3f}", "-"],
         [label, "uniform", "-", f"{v_unif:.3f}", f"{v_unif + shift:.3f}", ratio_cell(v_unif)[1],
-         "0.000", f"{value(target, uniform, target_true):.3f}", "-", "-"],
+         "0.000", f"{value(target, uniform, target_true):.3f}", "-"],
     ]
     scores = {}
-    for name, train in agents(steps, seed).items():
-        monitor = Monitor(make_target())
-        env = cg.CentroidReward(monitor, centroid)
-        t = time.perf_counter()
-        pi = train(env)
-        seconds = time.perf_counter() - t
-        v = value(target, pi, centroid.reward)
+    for name, res in results.items():
+        v = res["v"]
         ratio, ratio_text = ratio_cell(v)
         normalised = (v - v_unif) / (v_plan - v_unif)
         scores[name] = (ratio, normalised)
-        true_returns = monitor.get_episode_rewards()
         rows.append(
             [
                 label,
@@ -152,13 +181,12 @@ def run_model(model: str, size: int, steps: int, seed: int) -> tuple[list[list[s
                 f"{v + shift:.3f}",
                 ratio_text,
                 f"{normalised:.3f}",
-                f"{value(target, pi, target_true):.3f}",
-                f"{np.mean(true_returns[-20:]):.2f}" if true_returns else "-",
-                f"{seconds:.0f} s",
+                f"{res['v_true']:.3f}",
+                "-" if res["monitor_last20"] is None else f"{res['monitor_last20']:.2f}",
             ]
         )
-        print(f"{model} {name}: of planned {ratio_text}, normalised {normalised:.3f} ({seconds:.0f} s)",
-              flush=True)
+        print(f"{model} {name}: of planned {ratio_text}, normalised {normalised:.3f} "
+              f"(trained in {res['seconds']:.0f} s)", flush=True)
     return rows, scores, (v_unif, v_plan, shift)
 
 
@@ -167,19 +195,33 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="5x5 grid, fewer steps")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--models", nargs="+", default=["opt", "birl"], choices=["opt", "mce", "birl"])
+    parser.add_argument("--out-jobs", default=None, help="folder of per-job records (resumable)")
+    add_sweep_arguments(parser)
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     size, steps = (5, 15_000) if args.quick else (10, 60_000)
     start = (size // 2 + 1, size // 5)
 
+    # One job per (model, agent): independent runs, on this process or on Ray.
+    names = list(agents(steps, args.seed))
+    jobs = [{"model": m, "agent": a, "size": size, "steps": steps, "seed": args.seed}
+            for m in args.models for a in names]
+    results = run_sweep(agent_job, jobs, out_dir=args.out_jobs, progress=sys.stderr.isatty(),
+                        **sweep_options(args))
+    for r in results:
+        if not r.ok:
+            print(f"job {r.job} failed: {r.error}", file=sys.stderr)
+    if not all(r.ok for r in results):
+        return 1
     rows, all_scores = [], {}
     for model in args.models:
-        model_rows, scores, _ = run_model(model, size, steps, args.seed)
+        done = {r.job["agent"]: r.result for r in results if r.job["model"] == model}
+        model_rows, scores, _ = run_model(model, size, steps, args.seed, done)
         rows += model_rows
         all_scores.update({(model, k): v for k, v in scores.items()})
     headers = [
         "centroid", "policy", "steps", "V centroid", "V printed form", "of planned", "normalised",
-        "V true", "Monitor true return (last 20)", "train time",
+        "V true", "Monitor true return (last 20)",
     ]
     table = format_table(headers, rows)
     met = all((r is None or r >= 0.9) and n >= 0.9 for r, n in all_scores.values())
@@ -221,8 +263,10 @@ def main(argv: list[str] | None = None) -> int:
             ),
             (
                 "Notes",
-                f"Seed {args.seed}; one torch thread; measured on a shared 2-core machine, so the "
-                "training times are indicative only.",
+                f"Seed {args.seed}; one torch thread per agent. Each agent is one job of the sweep "
+                "runner, so this table is the same whether the agents trained one after the other "
+                "or in parallel on Ray; training times are printed by the run, not written here "
+                "(they depend on the machine and its load).",
             ),
         ],
         title="Agents on the recovered reward: reversed-dynamics grid",

@@ -98,6 +98,7 @@ def _collect(args: argparse.Namespace) -> int:
         seed=args.seed,
         progress=True,
         metadata={"expert": args.policy, "gamma": args.gamma, "temperature": args.temperature},
+        workers=args.workers, backend=args.backend, address=args.address,
     )
     env.close()
     demos.save(args.out)
@@ -242,6 +243,10 @@ def _bench(args: argparse.Namespace) -> int:
     cmd = [sys.executable, str(script), *(["--quick"] if args.quick else [])]
     if args.out:
         cmd += ["--out", args.out]
+    # Passed on only when given: scripts on the sweep runner accept them.
+    for flag in ("backend", "address", "workers"):
+        if (value := getattr(args, flag)) is not None:
+            cmd += [f"--{flag}", str(value)]
     return subprocess.call(cmd)
 
 
@@ -292,6 +297,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--minigrid", action="store_true", help="wrap a MiniGrid env in MiniGridTabular")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, help="dataset file to write")
+    p.add_argument("--backend", choices=["serial", "ray"], default="serial", help="where the shards run")
+    p.add_argument("--address", default=None, help="Ray cluster: 'auto' or ray://HOST:PORT (default: local)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="collect in shards, this many at a time (same data for any number)")
     p.set_defaults(func=_collect)
 
     p = sub.add_parser("estimate", help="estimate the centroid reward from a dataset",
@@ -337,9 +346,13 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("bench", help="run a benchmark script of benchmarks/",
                        description="Run benchmarks/NAME.py and write its results under benchmarks/results/.")
-    p.add_argument("name", choices=["transfer", "speed", "sample-complexity"])
+    p.add_argument("name", choices=["transfer", "speed", "sample-complexity", "sb3-transfer",
+                                     "bench-distributed"])
     p.add_argument("--quick", action="store_true", help="fewer seeds and sizes")
     p.add_argument("--out", default=None, help="results folder (default benchmarks/results)")
+    p.add_argument("--backend", choices=["serial", "ray"], default=None, help="run the jobs here or on Ray")
+    p.add_argument("--address", default=None, help="Ray cluster: 'auto' or ray://HOST:PORT (default: local)")
+    p.add_argument("--workers", type=int, default=None, help="jobs running at a time")
     p.set_defaults(func=_bench)
 
     p = sub.add_parser("demo", help="the built-in scenario 1 end to end (under a minute)",

@@ -1,0 +1,223 @@
+"""Scale-out on Ray: a sweep serial vs on Ray, Ray's overhead per task, parallel collection.
+
+    .venv/bin/python benchmarks/bench_distributed.py           # full (about 6 minutes here)
+    .venv/bin/python benchmarks/bench_distributed.py --quick   # smaller (about 1.5 minutes)
+    .venv/bin/python benchmarks/bench_distributed.py --address auto   # on an existing cluster
+
+Measured (wall time, medians over repeats; the machine has 2 cores shared with other
+work, so the ratios are the figure, not the seconds):
+
+1. Ray start-up: ``ray.init`` of a local instance with 2 CPUs.
+2. A real sweep: every dataset job of the sample-complexity benchmark
+   (``benchmarks/sample_complexity.py``: 3 models x 8 N x 20 datasets = 480 jobs; quick:
+   6 N x 6 = 108), through ``run_sweep`` serially and on Ray with 2 workers; the two
+   result tables are checked to be the same bytes.
+3. A synthetic CPU-bound sweep: 40 jobs of a pure-Python loop (about 0.2 s each).
+4. Ray's overhead per task: 400 trivial jobs through ``run_sweep`` on Ray, minus the
+   same serially, per job.
+5. Parallel collection: ``collect_counts`` of an MCE expert in a 10x10 slippery grid,
+   episodes of exactly 100 steps, 10^7 steps (quick: 10^6) in shards of 1000 episodes,
+   on Ray with 1 and with 2 workers (one run each); the counts are checked to be equal.
+
+Writes benchmarks/results/distributed.md and distributed.png (``--quick``:
+distributed_quick.*).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+import centroid_envs  # noqa: E402, F401  (registers the grid ids)
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+from _timing import RESULTS_DIR, format_table, save_figure, write_markdown  # noqa: E402
+
+import centroid_gym as cg  # noqa: E402
+from centroid_gym.sweep import run_sweep  # noqa: E402
+
+
+def spin(job: dict) -> dict:
+    """A CPU-bound job: ``job["n"]`` iterations of an integer recurrence."""
+    x = job["seed"]
+    for _ in range(job["n"]):
+        x = (x * 1103515245 + 12345) & 0x7FFFFFFF
+    return {"x": x}
+
+
+def noop(job: dict) -> dict:
+    return {"i": job["i"]}
+
+
+def median_of(fn, repeats: int) -> tuple[float, list[float], object]:
+    times, out = [], None
+    for _ in range(repeats):
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times), times, out
+
+
+def table_bytes(results) -> bytes:
+    return json.dumps([[r.key, r.status, r.result] for r in results], sort_keys=True).encode()
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--out", default=str(RESULTS_DIR))
+    parser.add_argument("--backend", choices=["ray"], default="ray", help="the backend measured (Ray)")
+    parser.add_argument("--address", default=None, help="Ray cluster to join (default: a local Ray, 2 CPUs)")
+    parser.add_argument("--workers", type=int, default=2, help="Ray workers of the parallel runs")
+    args = parser.parse_args(argv)
+    out = Path(args.out)
+    import ray
+    import sample_complexity as sc
+
+    repeats = 3
+    workers = args.workers
+    # The workers import sample_complexity (by name) from this folder.
+    os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (str(HERE), os.environ.get("PYTHONPATH")) if p)
+    t = time.perf_counter()
+    if args.address is None:
+        ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
+    else:
+        ray.init(address=args.address, log_to_driver=False)
+    t_init = time.perf_counter() - t
+    cpus = ray.cluster_resources().get("CPU", 0)
+    print(f"ray.init: {t_init:.1f} s, {cpus:g} CPUs", flush=True)
+    # Warm the workers (their first task imports numpy and the library).
+    run_sweep(noop, [{"i": i} for i in range(2 * workers)], backend="ray", workers=workers)
+
+    # 2. The sample-complexity sweep.
+    Ns = [10, 30, 100, 300, 1000, 3000] + ([] if args.quick else [10000, 30000])
+    reps = 6 if args.quick else 20
+    jobs = [{"model": m, "N": N, "rep": r} for m in sc.MODELS for N in Ns for r in range(reps)]
+    sc.setting()  # the driver's serial runs start warm, like the workers after their first job
+    s_serial, t_serial, res_serial = median_of(lambda: run_sweep(sc.dataset_job, jobs), repeats)
+    s_ray, t_ray, res_ray = median_of(
+        lambda: run_sweep(sc.dataset_job, jobs, backend="ray", workers=workers), repeats
+    )
+    same = table_bytes(res_serial) == table_bytes(res_ray)
+    print(f"sample-complexity sweep ({len(jobs)} jobs): serial {s_serial:.2f} s, ray {s_ray:.2f} s, "
+          f"same table: {same}", flush=True)
+
+    # 3. A synthetic CPU-bound sweep.
+    n_iter = 400_000 if args.quick else 1_000_000
+    spin_jobs = [{"seed": i, "n": n_iter} for i in range(20 if args.quick else 40)]
+    s_spin, t_spin, spin_serial = median_of(lambda: run_sweep(spin, spin_jobs), repeats)
+    s_spin_ray, t_spin_ray, spin_ray = median_of(
+        lambda: run_sweep(spin, spin_jobs, backend="ray", workers=workers), repeats
+    )
+    same_spin = table_bytes(spin_serial) == table_bytes(spin_ray)
+    print(f"synthetic sweep ({len(spin_jobs)} jobs): serial {s_spin:.2f} s, ray {s_spin_ray:.2f} s",
+          flush=True)
+
+    # 4. Overhead per task.
+    n_noop = 400
+    noop_jobs = [{"i": i} for i in range(n_noop)]
+    s_noop, _, _ = median_of(lambda: run_sweep(noop, noop_jobs), repeats)
+    s_noop_ray, _, _ = median_of(lambda: run_sweep(noop, noop_jobs, backend="ray", workers=workers), repeats)
+    overhead = (s_noop_ray - s_noop) / n_noop
+    print(f"overhead: {overhead * 1e3:.2f} ms per task", flush=True)
+
+    # 5. Parallel collection.
+    env = gym.make("centroid_gym/GridWorld-v0", size=10, slip=0.1)
+    model = cg.TabularMDP.from_env(env, gamma=0.95)
+    expert = cg.expert_policy(model.mdp, model.reward, model="mce", temperature=0.1)
+    horizon = 100
+    steps = 10**6 if args.quick else 10**7
+    n_episodes = steps // horizon
+    collect_rows, rates, counts = [], {}, {}
+    for w in (1, workers):
+        t = time.perf_counter()
+        counts[w] = cg.collect_counts(env, expert, n_episodes=n_episodes, horizon=horizon, seed=0,
+                                      backend="ray", workers=w)
+        dt = time.perf_counter() - t
+        rates[w] = counts[w].n_transitions / dt
+        collect_rows.append([f"{w}", f"{counts[w].n_transitions:,}", f"{dt:.1f} s", f"{rates[w]:,.0f}"])
+        print(f"collect {counts[w].n_transitions:,} steps with {w} worker(s): {dt:.1f} s", flush=True)
+    same_counts = counts[1] == counts[workers]
+    ray.shutdown()
+
+    def times(ts: list[float]) -> str:
+        return ", ".join(f"{x:.2f}" for x in ts)
+
+    sweep_rows = [
+        [f"sample-complexity datasets ({len(jobs)} jobs)", f"{s_serial:.2f} s", f"{s_ray:.2f} s",
+         f"{s_serial / s_ray:.2f}x", "yes" if same else "NO", f"{times(t_serial)} / {times(t_ray)}"],
+        [f"synthetic CPU-bound ({len(spin_jobs)} jobs of ~{s_spin / len(spin_jobs):.2f} s)",
+         f"{s_spin:.2f} s", f"{s_spin_ray:.2f} s", f"{s_spin / s_spin_ray:.2f}x",
+         "yes" if same_spin else "NO",
+         f"{times(t_spin)} / {times(t_spin_ray)}"],
+    ]
+    sweep_table = format_table(
+        ["sweep", "serial (median)", f"Ray, {workers} workers (median)", "speed-up", "same table",
+         "all runs (s): serial / Ray"], sweep_rows)
+    collect_table = format_table(["workers", "steps", "wall time", "steps / s"], collect_rows)
+    collect_ratio = rates[workers] / rates[1]
+    name = "distributed_quick" if args.quick else "distributed"
+    text = write_markdown(
+        out / f"{name}.md",
+        [
+            ("Setting", f"Local Ray, {cpus:g} CPUs, on a 2-core machine shared with other work while "
+             "this ran: the seconds are indicative, the ratios are the figure. Sweeps: medians of "
+             f"{repeats} runs; collection: one run per worker count. `ray.init` took {t_init:.1f} s "
+             "(excluded below; workers were warmed with one trivial task each)."),
+            ("Sweeps: serial vs Ray", sweep_table + "\n\n" + (
+                "The sample-complexity sweep is the job list of `benchmarks/sample_complexity.py` "
+                "(the transfer benchmark is not on the runner yet). *Same table*: the serial and "
+                "the Ray results, serialised, are the same bytes.")),
+            ("Ray's overhead per task", (
+                f"{n_noop} trivial jobs through `run_sweep`: {s_noop:.3f} s serially, {s_noop_ray:.3f} s "
+                f"on Ray with {workers} workers, so about **{overhead * 1e3:.2f} ms per task** "
+                "(submission, scheduling, the result's round trip, bookkeeping), paid once per job. "
+                "Jobs of a second or more amortise it to under 1%.")),
+            ("Parallel collection", collect_table + "\n\n" + (
+                f"`collect_counts` of an MCE expert (temperature 0.1) in the 10x10 grid with slip 0.1, "
+                f"{n_episodes:,} episodes of exactly {horizon} steps (the grid never terminates), "
+                f"{n_episodes // 1000} shards of 1000 episodes, each worker sending back only its "
+                f"(S, A) counts. {workers} workers collect {collect_ratio:.2f}x the steps per second of "
+                f"one; the counts are {'identical' if same_counts else 'NOT identical'} for 1 and "
+                f"{workers} workers.")),
+        ],
+        title="Scale-out on Ray",
+    )
+    print(text)
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    labels = ["sample-complexity\nsweep", "synthetic\nCPU-bound sweep"]
+    x = np.arange(2)
+    axes[0].bar(x - 0.2, [s_serial, s_spin], 0.4, label="serial")
+    axes[0].bar(x + 0.2, [s_ray, s_spin_ray], 0.4, label=f"Ray, {workers} workers")
+    for i, (a, b) in enumerate(((s_serial, s_ray), (s_spin, s_spin_ray))):
+        axes[0].text(i + 0.2, b, f"{a / b:.2f}x", ha="center", va="bottom")
+    axes[0].set(xticks=x, xticklabels=labels, ylabel="wall time (s, median)",
+                title=f"Sweeps: serial vs Ray ({repeats} runs each)")
+    axes[0].legend()
+    axes[1].bar([f"{w} worker{'s' if w > 1 else ''}" for w in rates], [r / 1e3 for r in rates.values()],
+                color="tab:green")
+    axes[1].set(ylabel="thousand steps / s",
+                title=f"Parallel collection, {steps:.0e} steps ({collect_ratio:.2f}x)")
+    for ax in axes:
+        ax.grid(alpha=0.3, axis="y")
+    fig.suptitle("2-core machine, shared: ratios are the figure", fontsize=9)
+    fig.tight_layout()
+    save_figure(fig, out / f"{name}.png")
+    return 0 if same and same_spin and same_counts else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
