@@ -46,6 +46,7 @@ DIR`` keeps one record per finished agent (a rerun skips them).
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 import time
 from pathlib import Path
@@ -98,7 +99,7 @@ def agents(steps: int, seed: int) -> dict:
 
 def scenario(model: str, size: int, seed: int) -> dict:
     """The expert's centroid and the target: everything but the agents' training."""
-
+    importlib.import_module("centroid_envs")  # registers the ids on a Ray worker too
     start = (size // 2 + 1, size // 5)  # off the OPT expert's path (top row, last column)
     source = gym.make("centroid_gym/GridWorld-v0", size=size)
     mdp, true_reward, _ = cg.TabularMDP.from_env(source, gamma=GAMMA)
@@ -195,6 +196,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="5x5 grid, fewer steps")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--models", nargs="+", default=["opt", "birl"], choices=["opt", "mce", "birl"])
+    parser.add_argument("--out", default=str(RESULTS_DIR), help="results folder")
     parser.add_argument("--out-jobs", default=None, help="folder of per-job records (resumable)")
     add_sweep_arguments(parser)
     args = parser.parse_args(argv)
@@ -239,7 +241,7 @@ def main(argv: list[str] | None = None) -> int:
 
     name = "sb3_transfer_quick" if args.quick else "sb3_transfer"
     write_markdown(
-        RESULTS_DIR / f"{name}.md",
+        Path(args.out) / f"{name}.md",
         [
             (
                 f"{size}x{size} grid, M' reversed, start {start}, gamma {GAMMA}",
@@ -285,7 +287,7 @@ def main(argv: list[str] | None = None) -> int:
     ax.set_ylabel("normalised centroid return\n(0 uniform, 1 planned)")
     ax.set_title(f"{size}x{size} reversed grid, {steps:,} steps per agent")
     ax.legend(loc="lower right")
-    save_figure(fig, RESULTS_DIR / f"{name}.png")
+    save_figure(fig, Path(args.out) / f"{name}.png")
     return 0 if met else 1
 
 

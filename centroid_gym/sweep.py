@@ -130,12 +130,12 @@ def _fn_name(fn: Any) -> str:
     if not callable(fn):
         raise TypeError(f"fn must be a callable, got {describe(fn)}")
     module, qual = getattr(fn, "__module__", None), getattr(fn, "__qualname__", None)
-    if not module or not qual or "<" in qual:
+    if not qual or "<" in qual:  # a lambda, or a function defined inside another
         raise TypeError(
-            "fn must be a top-level function of an importable module (its results are filed "
+            "fn must be a top-level function of an importable module (its records are filed "
             f"under its name, and Ray workers import it), got {fn!r}"
         )
-    return f"{module}:{qual}"
+    return f"{module or '__main__'}:{qual}"
 
 
 def _run_job(fn: Callable[[dict], Any], job: dict) -> dict[str, Any]:
