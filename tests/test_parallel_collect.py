@@ -71,3 +71,16 @@ def test_bad_options_name_themselves():
         cg.collect_shards("FrozenLake-v1", pi, n_episodes=3)
     with pytest.raises(ValueError, match="policy"):
         cg.collect(env, np.ones((3, 4)), n_episodes=3, workers=1)
+
+
+def test_cli_collect_with_workers_writes_the_sharded_dataset(tmp_path, capsys):
+    from centroid_gym.cli import main
+
+    out = tmp_path / "d.npz"
+    assert main(["collect", "FrozenLake-v1", "--policy", "uniform", "--episodes", "1100", "--seed", "2",
+                 "--workers", "2", "--out", str(out)]) == 0
+    got = cg.Demonstrations.load(out)
+    ref = cg.collect(frozen_lake(), np.full((16, 4), 0.25), n_episodes=1100, seed=2, workers=1)
+    np.testing.assert_array_equal(got.states, ref.states)
+    np.testing.assert_array_equal(got.episode_starts, ref.episode_starts)
+    assert got.metadata["n_shards"] == 2

@@ -103,3 +103,15 @@ def test_without_ray_serial_works_and_ray_says_how_to_install(monkeypatch):
     assert run_sweep(square, [{"x": 4}])[0].result == {"x": 4, "y": 16}
     with pytest.raises(ImportError, match=r"pip install 'centroid-gym\[distributed\]'"):
         run_sweep(square, [{"x": 4}], backend="ray")
+
+
+def test_cli_bench_passes_the_sweep_options_on_only_when_given(monkeypatch):
+    from centroid_gym import cli
+
+    seen = []
+    monkeypatch.setattr(cli.subprocess, "call", lambda cmd: seen.append(cmd) or 0)
+    assert cli.main(["bench", "sample-complexity", "--quick", "--backend", "ray", "--address", "auto",
+                     "--workers", "3"]) == 0
+    assert seen[-1][-7:] == ["--quick", "--backend", "ray", "--address", "auto", "--workers", "3"]
+    assert cli.main(["bench", "transfer", "--quick"]) == 0
+    assert not {"--backend", "--address", "--workers"} & set(seen[-1])
