@@ -1,11 +1,13 @@
 """Scale-out on Ray: a sweep serial vs on Ray, Ray's overhead per task, parallel collection.
 
-    .venv/bin/python benchmarks/bench_distributed.py           # full (about 6 minutes here)
-    .venv/bin/python benchmarks/bench_distributed.py --quick   # smaller (about 1.5 minutes)
+    .venv/bin/python benchmarks/bench_distributed.py           # full (about 8 minutes here)
+    .venv/bin/python benchmarks/bench_distributed.py --quick   # smaller (about 2 minutes)
     .venv/bin/python benchmarks/bench_distributed.py --address auto   # on an existing cluster
 
 Measured (wall time, medians over repeats; the machine has 2 cores shared with other
 work, so the ratios are the figure, not the seconds):
+
+Every figure is the median of 3 runs, the runs of the compared settings interleaved.
 
 1. Ray start-up: ``ray.init`` of a local instance with 2 CPUs.
 2. A real sweep: every dataset job of the sample-complexity benchmark
@@ -17,7 +19,7 @@ work, so the ratios are the figure, not the seconds):
    same serially, per job.
 5. Parallel collection: ``collect_counts`` of an MCE expert in a 10x10 slippery grid,
    episodes of exactly 100 steps, 10^7 steps (quick: 10^6) in shards of 1000 episodes,
-   on Ray with 1 and with 2 workers (one run each); the counts are checked to be equal.
+   on Ray with 1 and with 2 workers; the counts are checked to be equal.
 
 Writes benchmarks/results/distributed.md and distributed.png (``--quick``:
 distributed_quick.*).
@@ -41,6 +43,7 @@ import numpy as np  # noqa: E402
 from _timing import RESULTS_DIR, format_table, save_figure, write_markdown  # noqa: E402
 
 import centroid_gym as cg  # noqa: E402
+from centroid_gym import sweep  # noqa: E402
 from centroid_gym.sweep import run_sweep  # noqa: E402
 
 
@@ -56,13 +59,17 @@ def noop(job: dict) -> dict:
     return {"i": job["i"]}
 
 
-def median_of(fn, repeats: int) -> tuple[float, list[float], object]:
-    times, out = [], None
+def interleaved(fns: dict, repeats: int) -> dict:
+    """``{name: (median seconds, [seconds...], last result)}``, the runs of the ``fns``
+    interleaved (a, b, a, b, ...) so that a change in the machine's load hits all alike."""
+    times: dict = {k: [] for k in fns}
+    out: dict = {}
     for _ in range(repeats):
-        t = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times), times, out
+        for k, fn in fns.items():
+            t = time.perf_counter()
+            out[k] = fn()
+            times[k].append(time.perf_counter() - t)
+    return {k: (statistics.median(times[k]), times[k], out[k]) for k in fns}
 
 
 def table_bytes(results) -> bytes:
@@ -83,6 +90,11 @@ def main(argv: list[str] | None = None) -> int:
 
     repeats = 3
     workers = args.workers
+    load_start = os.getloadavg()[0]
+
+    def times(ts: list[float]) -> str:
+        return ", ".join(f"{x:.2f}" for x in ts)
+
     # The workers import sample_complexity (by name) from this folder.
     os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (str(HERE), os.environ.get("PYTHONPATH")) if p)
     t = time.perf_counter()
@@ -98,13 +110,13 @@ def main(argv: list[str] | None = None) -> int:
 
     # 2. The sample-complexity sweep.
     Ns = [10, 30, 100, 300, 1000, 3000] + ([] if args.quick else [10000, 30000])
+    print(f"load average {load_start:.1f}", flush=True)
     reps = 6 if args.quick else 20
     jobs = [{"model": m, "N": N, "rep": r} for m in sc.MODELS for N in Ns for r in range(reps)]
     sc.setting()  # the driver's serial runs start warm, like the workers after their first job
-    s_serial, t_serial, res_serial = median_of(lambda: run_sweep(sc.dataset_job, jobs), repeats)
-    s_ray, t_ray, res_ray = median_of(
-        lambda: run_sweep(sc.dataset_job, jobs, backend="ray", workers=workers), repeats
-    )
+    m = interleaved({"serial": lambda: run_sweep(sc.dataset_job, jobs),
+                     "ray": lambda: run_sweep(sc.dataset_job, jobs, backend="ray", workers=workers)}, repeats)
+    (s_serial, t_serial, res_serial), (s_ray, t_ray, res_ray) = m["serial"], m["ray"]
     same = table_bytes(res_serial) == table_bytes(res_ray)
     print(f"sample-complexity sweep ({len(jobs)} jobs): serial {s_serial:.2f} s, ray {s_ray:.2f} s, "
           f"same table: {same}", flush=True)
@@ -112,10 +124,9 @@ def main(argv: list[str] | None = None) -> int:
     # 3. A synthetic CPU-bound sweep.
     n_iter = 400_000 if args.quick else 1_000_000
     spin_jobs = [{"seed": i, "n": n_iter} for i in range(20 if args.quick else 40)]
-    s_spin, t_spin, spin_serial = median_of(lambda: run_sweep(spin, spin_jobs), repeats)
-    s_spin_ray, t_spin_ray, spin_ray = median_of(
-        lambda: run_sweep(spin, spin_jobs, backend="ray", workers=workers), repeats
-    )
+    m = interleaved({"serial": lambda: run_sweep(spin, spin_jobs),
+                     "ray": lambda: run_sweep(spin, spin_jobs, backend="ray", workers=workers)}, repeats)
+    (s_spin, t_spin, spin_serial), (s_spin_ray, t_spin_ray, spin_ray) = m["serial"], m["ray"]
     same_spin = table_bytes(spin_serial) == table_bytes(spin_ray)
     print(f"synthetic sweep ({len(spin_jobs)} jobs): serial {s_spin:.2f} s, ray {s_spin_ray:.2f} s",
           flush=True)
@@ -123,8 +134,9 @@ def main(argv: list[str] | None = None) -> int:
     # 4. Overhead per task.
     n_noop = 400
     noop_jobs = [{"i": i} for i in range(n_noop)]
-    s_noop, _, _ = median_of(lambda: run_sweep(noop, noop_jobs), repeats)
-    s_noop_ray, _, _ = median_of(lambda: run_sweep(noop, noop_jobs, backend="ray", workers=workers), repeats)
+    m = interleaved({"serial": lambda: run_sweep(noop, noop_jobs),
+                     "ray": lambda: run_sweep(noop, noop_jobs, backend="ray", workers=workers)}, repeats)
+    s_noop, s_noop_ray = m["serial"][0], m["ray"][0]
     overhead = (s_noop_ray - s_noop) / n_noop
     print(f"overhead: {overhead * 1e3:.2f} ms per task", flush=True)
 
@@ -135,20 +147,21 @@ def main(argv: list[str] | None = None) -> int:
     horizon = 100
     steps = 10**6 if args.quick else 10**7
     n_episodes = steps // horizon
+    runs = {
+        w: (lambda w=w: cg.collect_counts(env, expert, n_episodes=n_episodes, horizon=horizon, seed=0,
+                                          backend="ray", workers=w))
+        for w in (1, workers)
+    }
+    m = interleaved(runs, repeats)
     collect_rows, rates, counts = [], {}, {}
-    for w in (1, workers):
-        t = time.perf_counter()
-        counts[w] = cg.collect_counts(env, expert, n_episodes=n_episodes, horizon=horizon, seed=0,
-                                      backend="ray", workers=w)
-        dt = time.perf_counter() - t
-        rates[w] = counts[w].n_transitions / dt
-        collect_rows.append([f"{w}", f"{counts[w].n_transitions:,}", f"{dt:.1f} s", f"{rates[w]:,.0f}"])
-        print(f"collect {counts[w].n_transitions:,} steps with {w} worker(s): {dt:.1f} s", flush=True)
+    for w, (med, ts, c) in m.items():
+        counts[w] = c
+        rates[w] = c.n_transitions / med
+        collect_rows.append([f"{w}", f"{c.n_transitions:,}", f"{med:.1f} s", times(ts), f"{rates[w]:,.0f}"])
+        print(f"collect {c.n_transitions:,} steps with {w} worker(s): median {med:.1f} s", flush=True)
     same_counts = counts[1] == counts[workers]
     ray.shutdown()
-
-    def times(ts: list[float]) -> str:
-        return ", ".join(f"{x:.2f}" for x in ts)
+    load_end = os.getloadavg()[0]
 
     sweep_rows = [
         [f"sample-complexity datasets ({len(jobs)} jobs)", f"{s_serial:.2f} s", f"{s_ray:.2f} s",
@@ -161,16 +174,19 @@ def main(argv: list[str] | None = None) -> int:
     sweep_table = format_table(
         ["sweep", "serial (median)", f"Ray, {workers} workers (median)", "speed-up", "same table",
          "all runs (s): serial / Ray"], sweep_rows)
-    collect_table = format_table(["workers", "steps", "wall time", "steps / s"], collect_rows)
+    collect_table = format_table(["workers", "steps", "wall time (median)", "all runs (s)", "steps / s"],
+                                 collect_rows)
     collect_ratio = rates[workers] / rates[1]
     name = "distributed_quick" if args.quick else "distributed"
     text = write_markdown(
         out / f"{name}.md",
         [
             ("Setting", f"Local Ray, {cpus:g} CPUs, on a 2-core machine shared with other work while "
-             "this ran: the seconds are indicative, the ratios are the figure. Sweeps: medians of "
-             f"{repeats} runs; collection: one run per worker count. `ray.init` took {t_init:.1f} s "
-             "(excluded below; workers were warmed with one trivial task each)."),
+             f"this ran (load average {load_start:.1f} at the start, {load_end:.1f} at the end, on 2 "
+             "cores): the seconds are indicative, the ratios are the figure, and a ratio below 2 "
+             "is mostly the other work's share of the cores. Every figure is the median of "
+             f"{repeats} runs, the runs of the compared settings interleaved. `ray.init` took "
+             f"{t_init:.1f} s (excluded below; workers were warmed with one trivial task each)."),
             ("Sweeps: serial vs Ray", sweep_table + "\n\n" + (
                 "The sample-complexity sweep is the job list of `benchmarks/sample_complexity.py` "
                 "(the transfer benchmark is not on the runner yet). *Same table*: the serial and "
@@ -178,8 +194,11 @@ def main(argv: list[str] | None = None) -> int:
             ("Ray's overhead per task", (
                 f"{n_noop} trivial jobs through `run_sweep`: {s_noop:.3f} s serially, {s_noop_ray:.3f} s "
                 f"on Ray with {workers} workers, so about **{overhead * 1e3:.2f} ms per task** "
-                "(submission, scheduling, the result's round trip, bookkeeping), paid once per job. "
-                "Jobs of a second or more amortise it to under 1%.")),
+                "(submission, scheduling, the result's round trip, bookkeeping; the driver keeps "
+                f"{max(sweep._MIN_WINDOW, sweep._WINDOW_PER_CPU * workers)} tasks submitted ahead), "
+                "paid once per job. "
+                "Jobs of a second or more amortise it to under 1%; the sample-complexity jobs, about "
+                f"{s_serial / len(jobs) * 1e3:.0f} ms each, do not, which is why that sweep gains less.")),
             ("Parallel collection", collect_table + "\n\n" + (
                 f"`collect_counts` of an MCE expert (temperature 0.1) in the 10x10 grid with slip 0.1, "
                 f"{n_episodes:,} episodes of exactly {horizon} steps (the grid never terminates), "

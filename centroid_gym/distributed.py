@@ -32,7 +32,7 @@ from centroid_gym.counts import Counts
 from centroid_gym.data import Demonstrations, _check_json
 from centroid_gym.recording import collect, env_metadata
 from centroid_gym.states import StateFn
-from centroid_gym.sweep import _check_options, _connect, import_ray
+from centroid_gym.sweep import _check_options, import_ray, ray_map
 
 __all__ = ["DEFAULT_EPISODES_PER_SHARD", "collect_counts", "collect_shards", "shard_plan"]
 
@@ -124,8 +124,8 @@ def collect_shards(
         horizon: optional maximum number of steps per episode ``H``.
         seed: the root seed: with ``n_episodes`` and ``episodes_per_shard`` it fixes
             every shard's episodes.
-        workers: Ray: at most this many shards at a time (and the CPUs of a local Ray
-            started here); serial: ignored (one shard after the other).
+        workers: Ray: at most this many shards run at a time (and the CPUs of a local
+            Ray started here); serial: ignored (one shard after the other).
         backend: ``"serial"`` or ``"ray"``.
         address: Ray only: ``None`` starts a local Ray, ``"auto"`` or ``"ray://..."``
             joins a cluster (see :func:`~centroid_gym.sweep.run_sweep`).
@@ -204,40 +204,20 @@ def _collect_ray(
     shards: list, plan: list[tuple[int, int]], spec: Any, policy: Any, options: dict, counts: bool, *,
     address: str | None, workers: int | None, max_retries: int, bar: Any,
 ) -> None:
-    ray = _connect(address, workers)
-    task = ray.remote(num_cpus=1, max_retries=max_retries, retry_exceptions=False)(_collect_one)
-    spec_ref, policy_ref = ray.put(spec), ray.put(policy)  # sent once, shared by every task
-    limit = workers or max(1, 2 * math.ceil(ray.cluster_resources().get("CPU", 1)))
-    inflight: dict[Any, int] = {}
-    todo = iter(range(len(plan)))
-    try:
-        while True:
-            for i in todo:
-                n, s = plan[i]
-                inflight[task.remote(spec_ref, policy_ref, n, s, options, counts)] = i
-                if len(inflight) >= limit:
-                    break
-            if not inflight:
-                return
-            ready, _ = ray.wait(list(inflight), num_returns=1)
-            for ref in ready:
-                i = inflight.pop(ref)
-                try:
-                    shards[i] = ray.get(ref)
-                except ray.exceptions.RayTaskError as exc:  # the collection itself raised
-                    raise exc.as_instanceof_cause() from None
-                except ray.exceptions.RayError as exc:
-                    raise RuntimeError(
-                        f"shard {i} of {len(plan)} failed on Ray after max_retries={max_retries}: {exc}"
-                    ) from exc
-                bar.update(1)
-    except BaseException:
-        for ref in inflight:
-            try:
-                ray.cancel(ref, force=True)
-            except Exception:
-                pass
-        raise
+    import ray
+
+    def done(i: int, value: Any, error: BaseException | None) -> None:
+        if isinstance(error, ray.exceptions.RayTaskError):  # the collection itself raised
+            raise error.as_instanceof_cause() from None
+        if error is not None:
+            raise RuntimeError(
+                f"shard {i} of {len(plan)} failed on Ray after max_retries={max_retries}: {error}"
+            ) from error
+        shards[i] = value
+        bar.update(1)
+
+    ray_map(_collect_one, [(n, s, options, counts) for n, s in plan], done, address=address,
+            workers=workers, max_retries=max_retries, shared=(spec, policy))
 
 
 def collect_counts(env: gym.Env, policy: Any, *, n_episodes: int, **options: Any) -> Counts:

@@ -59,15 +59,19 @@ from typing import Any
 from centroid_gym._checks import check_choice, check_int, describe
 from centroid_gym._io import atomic_open
 
-__all__ = ["BACKENDS", "JobResult", "add_sweep_arguments", "import_ray", "job_key", "run_sweep",
+__all__ = ["BACKENDS", "JobResult", "add_sweep_arguments", "import_ray", "job_key", "ray_map", "run_sweep",
            "sweep_options"]
 
 #: The backends of :func:`run_sweep` (and of :func:`~centroid_gym.collect`).
 BACKENDS = ("serial", "ray")
 #: Explicit job keys: file-name safe.
 _KEY = re.compile(r"[A-Za-z0-9._-]{1,128}")
-#: In-flight Ray tasks per available CPU when ``workers`` is not given.
-_INFLIGHT_PER_CPU = 2
+#: Ray tasks submitted ahead per CPU (or worker), so workers never wait on the driver.
+_WINDOW_PER_CPU = 4
+#: The fewest Ray tasks submitted ahead.
+_MIN_WINDOW = 16
+#: Seconds to wait for the CPUs of ``workers`` on a Ray cluster.
+_GROUP_TIMEOUT = 120
 #: Version of the records written to ``out_dir``.
 _RECORD_VERSION = 1
 
@@ -211,27 +215,54 @@ def _check_options(backend: Any, address: Any, workers: Any) -> tuple[str, str |
     return backend, address, workers
 
 
-def _ray_map(
-    fn: Callable[[dict], Any],
-    jobs: Sequence[dict],
-    done: Callable[[int, dict], None],
+def ray_map(
+    func: Callable[..., Any],
+    calls: Sequence[tuple],
+    on_done: Callable[[int, Any, BaseException | None], None],
     *,
     address: str | None,
     workers: int | None,
     max_retries: int,
+    shared: tuple = (),
 ) -> None:
-    """Run ``jobs`` as Ray tasks; call ``done(i, record)`` as each one completes."""
+    """Run ``func(*shared, *calls[i])`` as Ray tasks of one CPU each, calling
+    ``on_done(i, value, None)`` as each one completes, or ``on_done(i, None, error)``
+    with Ray's error when it failed even after ``max_retries`` (a dead worker) or raised.
+
+    ``shared`` arguments are put in the object store once. With ``workers``, the tasks
+    run in a placement group of ``workers`` one-CPU bundles, so at most that many run at
+    a time whatever the size of the cluster, while a queue of tasks waits on the workers
+    (no round trip to the driver between two tasks). An interrupted driver cancels what
+    is still running.
+    """
     ray = _connect(address, workers)
-    task = ray.remote(num_cpus=1, max_retries=max_retries, retry_exceptions=False)(_run_job)
-    fn_ref = ray.put(fn)  # serialised once, not once per job
-    limit = workers or max(1, _INFLIGHT_PER_CPU * math.ceil(ray.cluster_resources().get("CPU", 1)))
+    task = ray.remote(num_cpus=1, max_retries=max_retries, retry_exceptions=False)(func)
+    shared_refs = [ray.put(x) for x in shared]  # sent once, not once per task
+    group = None
+    if workers is not None:
+        from ray.util.placement_group import placement_group
+        from ray.util.scheduling_strategies import PlacementGroupSchedulingStrategy
+
+        group = placement_group([{"CPU": 1}] * workers)
+        try:
+            ray.get(group.ready(), timeout=_GROUP_TIMEOUT)
+        except ray.exceptions.GetTimeoutError:
+            _remove_group(ray, group)
+            free, total = (r().get("CPU", 0) for r in (ray.available_resources, ray.cluster_resources))
+            raise RuntimeError(
+                f"workers={workers} needs {workers} free CPUs on the Ray cluster, which has {free:g} free "
+                f"of {total:g}"
+            ) from None
+        task = task.options(scheduling_strategy=PlacementGroupSchedulingStrategy(placement_group=group))
+    cpus = workers or max(1, math.ceil(ray.cluster_resources().get("CPU", 1)))
+    window = max(_MIN_WINDOW, _WINDOW_PER_CPU * cpus)
     inflight: dict[Any, int] = {}
-    todo = iter(range(len(jobs)))
+    todo = iter(range(len(calls)))
     try:
         while True:
             for i in todo:
-                inflight[task.remote(fn_ref, jobs[i])] = i
-                if len(inflight) >= limit:
+                inflight[task.remote(*shared_refs, *calls[i])] = i
+                if len(inflight) >= window:
                     break
             if not inflight:
                 return
@@ -239,20 +270,41 @@ def _ray_map(
             for ref in ready:
                 i = inflight.pop(ref)
                 try:
-                    record = ray.get(ref)
-                except ray.exceptions.RayError as exc:  # the worker died, even after retries
-                    first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
-                    record = {"status": "failed", "result": None,
-                              "error": f"{type(exc).__name__}: {first} (after max_retries={max_retries})",
-                              "traceback": str(exc), "seconds": 0.0}
-                done(i, record)
+                    value = ray.get(ref)
+                except ray.exceptions.RayError as exc:
+                    on_done(i, None, exc)
+                else:
+                    on_done(i, value, None)
     except BaseException:
-        for ref in inflight:  # an interrupted driver leaves no work running
+        for ref in inflight:
             try:
                 ray.cancel(ref, force=True)
             except Exception:
                 pass
         raise
+    finally:
+        if group is not None:
+            _remove_group(ray, group)
+
+
+def _remove_group(ray: Any, group: Any) -> None:
+    from ray.util.placement_group import remove_placement_group
+
+    try:
+        remove_placement_group(group)
+    except Exception:  # the cluster may be gone already
+        pass
+
+
+def _ray_record(value: Any, error: BaseException | None, max_retries: int) -> dict[str, Any]:
+    """The record of a job that came back from Ray (``_run_job``'s), or of its failure."""
+    if error is None:
+        return value
+    text = str(error).strip()
+    first = text.splitlines()[0] if text else ""
+    return {"status": "failed", "result": None,
+            "error": f"{type(error).__name__}: {first} (after max_retries={max_retries})",
+            "traceback": text, "seconds": 0.0}
 
 
 # -- the runner ----------------------------------------------------------------------------
@@ -282,8 +334,8 @@ def run_sweep(
             CPUs, default all), ``"auto"`` joins the cluster started by ``ray start`` on
             this machine, ``"ray://host:port"`` a remote cluster. Ignored if this process
             is already connected to Ray.
-        workers: Ray only: at most this many jobs run at a time (default: twice the
-            cluster's CPUs are kept queued, each job taking one CPU).
+        workers: Ray only: at most this many jobs run at a time (a placement group of
+            that many CPUs; default: every CPU of the cluster, one a job).
         max_retries: Ray only: how many times a job whose worker died is run again.
         progress: a progress bar (jobs done / total, failures) on stderr; ``None``: only
             when stderr is a terminal.
@@ -350,10 +402,15 @@ def run_sweep(
             for j, job in enumerate(pending):
                 done(j, _run_job(fn, job))
         elif pending:
-            _ray_map(fn, pending, done, address=address, workers=workers, max_retries=max_retries)
+            ray_map(_run_job, [(job,) for job in pending],
+                    lambda j, value, error: done(j, _ray_record(value, error, max_retries)),
+                    address=address, workers=workers, max_retries=max_retries, shared=(fn,))
     finally:
         bar.close()
-    return [r for r in results if r is not None]
+    missing = [keys[i] for i, r in enumerate(results) if r is None]
+    if missing:  # cannot happen: every job is resumed, done or failed
+        raise RuntimeError(f"the sweep lost the results of jobs {missing}")
+    return list(results)  # type: ignore[arg-type]
 
 
 # -- command lines -------------------------------------------------------------------------

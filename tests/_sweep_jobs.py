@@ -54,3 +54,12 @@ def die_once(job: dict) -> dict:
 def always_die(job: dict) -> dict:
     _mark(job)
     os._exit(1)
+
+
+def nap(job: dict) -> dict:
+    """Sleeps ``job["s"]`` seconds; returns when it ran (wall clock, comparable across processes)."""
+    import time
+
+    start = time.time()
+    time.sleep(job["s"])
+    return {"start": start, "end": time.time()}

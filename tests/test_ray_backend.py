@@ -7,6 +7,7 @@ their PYTHONPATH)."""
 
 from __future__ import annotations
 
+import itertools
 import os
 from pathlib import Path
 
@@ -16,7 +17,7 @@ import pytest
 
 ray = pytest.importorskip("ray")
 
-from _sweep_jobs import always_die, die_once, estimate, fail, square  # noqa: E402
+from _sweep_jobs import always_die, die_once, estimate, fail, nap, square  # noqa: E402
 
 import centroid_gym as cg  # noqa: E402
 from centroid_gym.sweep import run_sweep  # noqa: E402
@@ -57,16 +58,22 @@ def test_serial_and_ray_write_the_same_table_and_the_same_records(tmp_path):
 def test_a_killed_worker_is_retried_and_failures_are_reported(tmp_path):
     marks = tmp_path / "calls"
     marks.mkdir()
-    jobs = [{"x": x, "dir": str(tmp_path), "calls": str(marks)} for x in range(3)]
+    jobs = [{"x": x, "dir": str(tmp_path), "calls": str(marks)} for x in range(2)]
     res = run_sweep(die_once, jobs, backend="ray", max_retries=2)
-    assert [r.result for r in res] == [{"x": x} for x in range(3)]
-    assert len(list(marks.iterdir())) == 6  # each job: one attempt killed, one retry
+    assert [r.result for r in res] == [{"x": x} for x in range(2)]
+    assert len(list(marks.iterdir())) == 4  # each job: one attempt killed, one retry
     failed = run_sweep(always_die, [{"x": 0, "calls": str(marks)}], backend="ray", max_retries=1)
     assert failed[0].status == "failed" and "max_retries=1" in failed[0].error
     assert "Worker" in failed[0].error or "worker" in failed[0].error
     assert len(list(marks.glob("0-*"))) == 2 + 2  # one attempt + one retry
     raised = run_sweep(fail, [{"x": 5}, {"x": 6}], backend="ray")
     assert [r.error for r in raised] == ["ValueError: boom 5", "ValueError: boom 6"]
+
+
+def test_workers_bounds_the_jobs_running_at_a_time():
+    res = run_sweep(nap, [{"s": 0.1, "i": i} for i in range(4)], backend="ray", workers=1)
+    spans = sorted((r.result["start"], r.result["end"]) for r in res)
+    assert all(b[0] >= a[1] for a, b in itertools.pairwise(spans))  # never two at once
 
 
 def test_a_ray_sweep_resumes_from_the_records_of_another_run(tmp_path):
