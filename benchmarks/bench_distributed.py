@@ -12,8 +12,8 @@ Every figure is the median of 3 runs, the runs of the compared settings interlea
 1. Ray start-up: ``ray.init`` of a local instance with 2 CPUs.
 2. A real sweep: every dataset job of the sample-complexity benchmark
    (``benchmarks/sample_complexity.py``: 3 models x 8 N x 20 datasets = 480 jobs; quick:
-   6 N x 6 = 108), through ``run_sweep`` serially and on Ray with 2 workers; the two
-   result tables are checked to be the same bytes.
+   6 N x 6 = 108), through ``run_sweep`` serially, on Ray with 2 workers, and on Ray with
+   10 jobs per task (``batch=10``); the result tables are checked to be the same bytes.
 3. A synthetic CPU-bound sweep: 40 jobs of a pure-Python loop (about 0.2 s each).
 4. Ray's overhead per task: 400 trivial jobs through ``run_sweep`` on Ray, minus the
    same serially, per job.
@@ -45,6 +45,9 @@ from _timing import RESULTS_DIR, format_table, save_figure, write_markdown  # no
 import centroid_gym as cg  # noqa: E402
 from centroid_gym import sweep  # noqa: E402
 from centroid_gym.sweep import run_sweep  # noqa: E402
+
+#: Jobs per Ray task in the batched run of the sample-complexity sweep.
+BATCH = 10
 
 
 def spin(job: dict) -> dict:
@@ -114,10 +117,14 @@ def main(argv: list[str] | None = None) -> int:
     reps = 6 if args.quick else 20
     jobs = [{"model": m, "N": N, "rep": r} for m in sc.MODELS for N in Ns for r in range(reps)]
     sc.setting()  # the driver's serial runs start warm, like the workers after their first job
-    m = interleaved({"serial": lambda: run_sweep(sc.dataset_job, jobs),
-                     "ray": lambda: run_sweep(sc.dataset_job, jobs, backend="ray", workers=workers)}, repeats)
+    m = interleaved({
+        "serial": lambda: run_sweep(sc.dataset_job, jobs),
+        "ray": lambda: run_sweep(sc.dataset_job, jobs, backend="ray", workers=workers),
+        "batched": lambda: run_sweep(sc.dataset_job, jobs, backend="ray", workers=workers, batch=BATCH),
+    }, repeats)
     (s_serial, t_serial, res_serial), (s_ray, t_ray, res_ray) = m["serial"], m["ray"]
-    same = table_bytes(res_serial) == table_bytes(res_ray)
+    s_bat, t_bat, res_bat = m["batched"]
+    same = table_bytes(res_serial) == table_bytes(res_ray) == table_bytes(res_bat)
     print(f"sample-complexity sweep ({len(jobs)} jobs): serial {s_serial:.2f} s, ray {s_ray:.2f} s, "
           f"same table: {same}", flush=True)
 
@@ -166,6 +173,8 @@ def main(argv: list[str] | None = None) -> int:
     sweep_rows = [
         [f"sample-complexity datasets ({len(jobs)} jobs)", f"{s_serial:.2f} s", f"{s_ray:.2f} s",
          f"{s_serial / s_ray:.2f}x", "yes" if same else "NO", f"{times(t_serial)} / {times(t_ray)}"],
+        [f"sample-complexity datasets, {BATCH} jobs a Ray task", f"{s_serial:.2f} s", f"{s_bat:.2f} s",
+         f"{s_serial / s_bat:.2f}x", "yes" if same else "NO", f"{times(t_serial)} / {times(t_bat)}"],
         [f"synthetic CPU-bound ({len(spin_jobs)} jobs of ~{s_spin / len(spin_jobs):.2f} s)",
          f"{s_spin:.2f} s", f"{s_spin_ray:.2f} s", f"{s_spin / s_spin_ray:.2f}x",
          "yes" if same_spin else "NO",
@@ -198,7 +207,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"{max(sweep._MIN_WINDOW, sweep._WINDOW_PER_CPU * workers)} tasks submitted ahead), "
                 "paid once per job. "
                 "Jobs of a second or more amortise it to under 1%; the sample-complexity jobs, about "
-                f"{s_serial / len(jobs) * 1e3:.0f} ms each, do not, which is why that sweep gains less.")),
+                f"{s_serial / len(jobs) * 1e3:.0f} ms each, do not, which is why that sweep gains less "
+                f"unless `batch={BATCH}` runs {BATCH} of them per task.")),
             ("Parallel collection", collect_table + "\n\n" + (
                 f"`collect_counts` of an MCE expert (temperature 0.1) in the 10x10 grid with slip 0.1, "
                 f"{n_episodes:,} episodes of exactly {horizon} steps (the grid never terminates), "
@@ -219,10 +229,11 @@ def main(argv: list[str] | None = None) -> int:
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
     labels = ["sample-complexity\nsweep", "synthetic\nCPU-bound sweep"]
     x = np.arange(2)
-    axes[0].bar(x - 0.2, [s_serial, s_spin], 0.4, label="serial")
-    axes[0].bar(x + 0.2, [s_ray, s_spin_ray], 0.4, label=f"Ray, {workers} workers")
-    for i, (a, b) in enumerate(((s_serial, s_ray), (s_spin, s_spin_ray))):
-        axes[0].text(i + 0.2, b, f"{a / b:.2f}x", ha="center", va="bottom")
+    axes[0].bar(x - 0.27, [s_serial, s_spin], 0.27, label="serial")
+    axes[0].bar(x, [s_ray, s_spin_ray], 0.27, label=f"Ray, {workers} workers, 1 job a task")
+    axes[0].bar([0.27], [s_bat], 0.27, label=f"Ray, {workers} workers, {BATCH} jobs a task")
+    for xi, a, b in ((0, s_serial, s_ray), (0.27, s_serial, s_bat), (1, s_spin, s_spin_ray)):
+        axes[0].text(xi, b, f"{a / b:.2f}x", ha="center", va="bottom")
     axes[0].set(xticks=x, xticklabels=labels, ylabel="wall time (s, median)",
                 title=f"Sweeps: serial vs Ray ({repeats} runs each)")
     axes[0].legend()

@@ -157,6 +157,11 @@ def _run_job(fn: Callable[[dict], Any], job: dict) -> dict[str, Any]:
                 "traceback": traceback.format_exc(), "seconds": time.perf_counter() - t0}
 
 
+def _run_batch(fn: Callable[[dict], Any], jobs: list[dict]) -> list[dict[str, Any]]:
+    """Run several jobs in one task, one after the other (runs on the worker)."""
+    return [_run_job(fn, job) for job in jobs]
+
+
 def _read_record(path: Path, fn_name: str, key: str, job: dict) -> dict | None:
     try:
         record = json.loads(path.read_text(encoding="utf-8"))
@@ -317,6 +322,7 @@ def run_sweep(
     address: str | None = None,
     workers: int | None = None,
     max_retries: int = 2,
+    batch: int = 1,
     progress: bool | None = None,
 ) -> list[JobResult]:
     """Run ``fn(job)`` for every job; return one :class:`JobResult` per job, in job order.
@@ -337,6 +343,10 @@ def run_sweep(
         workers: Ray only: at most this many jobs run at a time (a placement group of
             that many CPUs; default: every CPU of the cluster, one a job).
         max_retries: Ray only: how many times a job whose worker died is run again.
+        batch: Ray only: jobs per Ray task (run one after the other on one worker), for
+            jobs so short (milliseconds) that Ray's overhead per task (a few ms) would
+            dominate them. Results are recorded as each task completes; a worker that dies
+            takes its whole task with it, which is then retried.
         progress: a progress bar (jobs done / total, failures) on stderr; ``None``: only
             when stderr is a terminal.
 
@@ -353,6 +363,7 @@ def run_sweep(
     fn_name = _fn_name(fn)
     backend, address, workers = _check_options(backend, address, workers)
     max_retries = check_int(max_retries, name="max_retries", minimum=0)
+    batch = check_int(batch, name="batch", minimum=1)
     if progress is not None and not isinstance(progress, bool):
         raise TypeError(f"progress must be a bool or None, got {describe(progress)}")
     if isinstance(jobs, str | bytes | Mapping) or not isinstance(jobs, Sequence):
@@ -402,8 +413,13 @@ def run_sweep(
             for j, job in enumerate(pending):
                 done(j, _run_job(fn, job))
         elif pending:
-            ray_map(_run_job, [(job,) for job in pending],
-                    lambda j, value, error: done(j, _ray_record(value, error, max_retries)),
+            starts = list(range(0, len(pending), batch))
+
+            def batch_done(b: int, value: Any, error: BaseException | None) -> None:
+                for k, j in enumerate(range(starts[b], min(starts[b] + batch, len(pending)))):
+                    done(j, _ray_record(None if value is None else value[k], error, max_retries))
+
+            ray_map(_run_batch, [(pending[i : i + batch],) for i in starts], batch_done,
                     address=address, workers=workers, max_retries=max_retries, shared=(fn,))
     finally:
         bar.close()

@@ -49,6 +49,7 @@ def test_serial_and_ray_write_the_same_table_and_the_same_records(tmp_path):
     serial = run_sweep(estimate, jobs, out_dir=tmp_path / "serial")
     on_ray = run_sweep(estimate, jobs, out_dir=tmp_path / "ray", backend="ray", workers=2)
     assert table(serial) == table(on_ray)
+    assert table(run_sweep(estimate, jobs, backend="ray", batch=3)) == table(serial)  # 3 jobs a task
     for r in serial:
         a = (tmp_path / "serial" / f"{r.key}.json").read_text()
         b = (tmp_path / "ray" / f"{r.key}.json").read_text()
