@@ -170,19 +170,24 @@ def main(argv: list[str] | None = None) -> int:
     ray.shutdown()
     load_end = os.getloadavg()[0]
 
+    def busy(results, wall: list[float]) -> str:
+        """Jobs running at once in the last run: the jobs' own seconds over its wall time."""
+        return f"{sum(r.seconds for r in results) / wall[-1]:.2f}"
+
     sweep_rows = [
         [f"sample-complexity datasets ({len(jobs)} jobs)", f"{s_serial:.2f} s", f"{s_ray:.2f} s",
-         f"{s_serial / s_ray:.2f}x", "yes" if same else "NO", f"{times(t_serial)} / {times(t_ray)}"],
+         f"{s_serial / s_ray:.2f}x", busy(res_ray, t_ray), "yes" if same else "NO",
+         f"{times(t_serial)} / {times(t_ray)}"],
         [f"sample-complexity datasets, {BATCH} jobs a Ray task", f"{s_serial:.2f} s", f"{s_bat:.2f} s",
-         f"{s_serial / s_bat:.2f}x", "yes" if same else "NO", f"{times(t_serial)} / {times(t_bat)}"],
+         f"{s_serial / s_bat:.2f}x", busy(res_bat, t_bat), "yes" if same else "NO",
+         f"{times(t_serial)} / {times(t_bat)}"],
         [f"synthetic CPU-bound ({len(spin_jobs)} jobs of ~{s_spin / len(spin_jobs):.2f} s)",
-         f"{s_spin:.2f} s", f"{s_spin_ray:.2f} s", f"{s_spin / s_spin_ray:.2f}x",
-         "yes" if same_spin else "NO",
-         f"{times(t_spin)} / {times(t_spin_ray)}"],
+         f"{s_spin:.2f} s", f"{s_spin_ray:.2f} s", f"{s_spin / s_spin_ray:.2f}x", busy(spin_ray, t_spin_ray),
+         "yes" if same_spin else "NO", f"{times(t_spin)} / {times(t_spin_ray)}"],
     ]
     sweep_table = format_table(
-        ["sweep", "serial (median)", f"Ray, {workers} workers (median)", "speed-up", "same table",
-         "all runs (s): serial / Ray"], sweep_rows)
+        ["sweep", "serial (median)", f"Ray, {workers} workers (median)", "speed-up", "jobs at once (Ray)",
+         "same table", "all runs (s): serial / Ray"], sweep_rows)
     collect_table = format_table(["workers", "steps", "wall time (median)", "all runs (s)", "steps / s"],
                                  collect_rows)
     collect_ratio = rates[workers] / rates[1]
@@ -198,7 +203,12 @@ def main(argv: list[str] | None = None) -> int:
              f"{t_init:.1f} s (excluded below; workers were warmed with one trivial task each)."),
             ("Sweeps: serial vs Ray", sweep_table + "\n\n" + (
                 "The sample-complexity sweep is the job list of `benchmarks/sample_complexity.py` "
-                "(the transfer benchmark is not on the runner yet). *Same table*: the serial and "
+                "(the transfer benchmark is not on the runner yet). *Jobs at once*: the sum of the "
+                "jobs' own wall times (measured on the workers) over the sweep's wall time, in the "
+                f"last Ray run: how many of the {workers} workers the runner kept busy. It does not "
+                "depend on how much of the cores the machine's other work leaves (every job is "
+                "slowed alike), so it separates the runner's parallelism from the load: the "
+                "speed-up is what this machine gave at that moment. *Same table*: the serial and "
                 "the Ray results, serialised, are the same bytes.")),
             ("Ray's overhead per task", (
                 f"{n_noop} trivial jobs through `run_sweep`: {s_noop:.3f} s serially, {s_noop_ray:.3f} s "
