@@ -75,6 +75,27 @@ def interleaved(fns: dict, repeats: int) -> dict:
     return {k: (statistics.median(times[k]), times[k], out[k]) for k in fns}
 
 
+_SPIN = "x = 1\nfor _ in range(4_000_000):\n    x = (x * 1103515245 + 12345) & 0x7FFFFFFF\n"
+
+
+def cores_available() -> float:
+    """How many cores this machine gives two CPU-bound processes right now: the time of
+    one process alone, times 2, over the time of two run side by side (2.0 on two idle
+    cores; less when other work holds the cores). The ceiling of any speed-up here."""
+    import subprocess
+
+    def run(n: int) -> float:
+        t = time.perf_counter()
+        procs = [subprocess.Popen([sys.executable, "-c", _SPIN]) for _ in range(n)]
+        for p in procs:
+            p.wait()
+        return time.perf_counter() - t
+
+    one = statistics.median(run(1) for _ in range(3))
+    two = statistics.median(run(2) for _ in range(3))
+    return 2 * one / two
+
+
 def table_bytes(results) -> bytes:
     return json.dumps([[r.key, r.status, r.result] for r in results], sort_keys=True).encode()
 
@@ -94,6 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     repeats = 3
     workers = args.workers
     load_start = os.getloadavg()[0]
+    cores_start = cores_available()
 
     def times(ts: list[float]) -> str:
         return ", ".join(f"{x:.2f}" for x in ts)
@@ -113,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
 
     # 2. The sample-complexity sweep.
     Ns = [10, 30, 100, 300, 1000, 3000] + ([] if args.quick else [10000, 30000])
-    print(f"load average {load_start:.1f}", flush=True)
+    print(f"load average {load_start:.1f}, cores available {cores_start:.2f}", flush=True)
     reps = 6 if args.quick else 20
     jobs = [{"model": m, "N": N, "rep": r} for m in sc.MODELS for N in Ns for r in range(reps)]
     sc.setting()  # the driver's serial runs start warm, like the workers after their first job
@@ -169,6 +191,7 @@ def main(argv: list[str] | None = None) -> int:
     same_counts = counts[1] == counts[workers]
     ray.shutdown()
     load_end = os.getloadavg()[0]
+    cores_end = cores_available()
 
     def busy(results, wall: list[float]) -> str:
         """Jobs running at once in the last run: the jobs' own seconds over its wall time."""
@@ -196,9 +219,11 @@ def main(argv: list[str] | None = None) -> int:
         out / f"{name}.md",
         [
             ("Setting", f"Local Ray, {cpus:g} CPUs, on a 2-core machine shared with other work while "
-             f"this ran (load average {load_start:.1f} at the start, {load_end:.1f} at the end, on 2 "
-             "cores): the seconds are indicative, the ratios are the figure, and a ratio below 2 "
-             "is mostly the other work's share of the cores. Every figure is the median of "
+             f"this ran (load average {load_start:.1f} at the start, {load_end:.1f} at the end). "
+             "**Cores available**: two plain CPU-bound processes side by side ran "
+             f"{cores_start:.2f}x (start) and {cores_end:.2f}x (end) as fast as one alone, so that is "
+             "the ceiling of any speed-up here at that time (2.0 on two idle cores). The seconds are "
+             "indicative, the ratios are the figure. Every figure is the median of "
              f"{repeats} runs, the runs of the compared settings interleaved. `ray.init` took "
              f"{t_init:.1f} s (excluded below; workers were warmed with one trivial task each)."),
             ("Sweeps: serial vs Ray", sweep_table + "\n\n" + (

@@ -147,7 +147,8 @@ def main(argv: list[str] | None = None) -> int:
     p_min = {m: st["per_model"][m]["p_min"] for m in MODELS}
 
     jobs = [{"model": m, "N": int(N), "rep": r} for m in MODELS for N in Ns for r in range(reps)]
-    results = run_sweep(dataset_job, jobs, out_dir=args.out_jobs, progress=sys.stderr.isatty(),
+    # Each dataset takes milliseconds: 10 a Ray task, or Ray's overhead per task would dominate.
+    results = run_sweep(dataset_job, jobs, out_dir=args.out_jobs, progress=sys.stderr.isatty(), batch=10,
                         **sweep_options(args))
     failed = [r for r in results if not r.ok]
     if failed:
