@@ -20,7 +20,8 @@ test: $(STAMP)
 	# One BLAS thread per test worker: two workers on two cores, no oversubscription.
 	# pyproject.toml's pytest options add --markdown-docs and the README and docs/ to the
 	# test paths: every ```python fence runs too, and tests/test_docs.py builds the site.
-	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 $(BIN)/python -m pytest -n 2 $(PYTEST_ARGS)
+	# loadgroup: the Ray tests (one xdist group) share one worker, so Ray starts once.
+	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 $(BIN)/python -m pytest -n 2 --dist loadgroup $(PYTEST_ARGS)
 
 demo: $(STAMP)
 	$(BIN)/centroid-gym demo --out demo-output

@@ -20,7 +20,9 @@ from centroid_gym.centroids import (
     transfer,
     visit_probability,
 )
+from centroid_gym.counts import Counts
 from centroid_gym.data import DatasetError, Demonstrations
+from centroid_gym.distributed import collect_counts, collect_shards
 
 # Transfer metrics (evaluation): suboptimality, expected suboptimality, L1, violation.
 from centroid_gym.evaluation import (
@@ -72,6 +74,7 @@ from centroid_gym.planning import (
 )
 from centroid_gym.recording import ExpertRecorder, collect, sample_demonstrations
 from centroid_gym.states import state_mapper
+from centroid_gym.sweep import JobResult, run_sweep
 from centroid_gym.wrappers import CentroidReward
 
 try:
@@ -83,12 +86,14 @@ __all__ = [
     "Centroid",
     "CentroidReward",
     "ConvergenceWarning",
+    "Counts",
     "DatasetError",
     "Demonstrations",
     "EmpiricalModel",
     "EpisodeReturns",
     "Estimate",
     "ExpertRecorder",
+    "JobResult",
     "LearnedCentroid",
     "LearnedCentroidReward",
     "ObservationDataset",
@@ -100,7 +105,9 @@ __all__ = [
     "__version__",
     "boltzmann_policy",
     "collect",
+    "collect_counts",
     "collect_observations",
+    "collect_shards",
     "constrained_plan",
     "constraint_violation",
     "control_variate_mean",
@@ -126,6 +133,7 @@ __all__ = [
     "policy_value",
     "prior_criterion",
     "prior_suboptimality",
+    "run_sweep",
     "sample_bound",
     "sample_demonstrations",
     "sample_feasible_rewards",

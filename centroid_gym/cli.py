@@ -47,7 +47,14 @@ DEMO_METHODS = ("centroid-opt", "centroid-exact", "mimic", "bc", "best-case", "o
 #: Agents of ``transfer --centroid/--demos``: the planner or a learner on the centroid reward.
 AGENTS = ("plan", "qlearning", "dqn", "ppo")
 #: The benchmark scripts ``bench`` runs (``benchmarks/NAME.py``, dashes for underscores).
-BENCHMARKS = ("transfer", "speed", "sample-complexity")
+BENCHMARKS = (
+    "transfer",
+    "speed",
+    "sample-complexity",
+    "sb3-transfer",
+    "classic-control",
+    "bench-distributed",
+)
 
 
 class CLIError(Exception):
@@ -228,6 +235,9 @@ def _collect(args: argparse.Namespace) -> int:
         seed=args.seed,
         progress=show_progress(args.progress),
         metadata=meta,
+        workers=args.workers,
+        backend=args.backend,
+        address=args.address,
     )
     env.close()
     demos.save(args.out)
@@ -517,6 +527,10 @@ def _bench(args: argparse.Namespace) -> int:
     out = out.resolve()
     _writable_folder(out)
     cmd = [sys.executable, str(script), *(["--quick"] if args.quick else []), "--out", str(out)]
+    # Passed on only when given: the scripts on the sweep runner accept them.
+    for flag in ("backend", "address", "workers"):
+        if (value := getattr(args, flag)) is not None:
+            cmd += [f"--{flag}", str(value)]
     env = dict(os.environ)
     if not show_progress(args.progress):
         env["TQDM_DISABLE"] = "1"  # the scripts' own tqdm bars follow the same rule
@@ -624,6 +638,12 @@ def _parser() -> argparse.ArgumentParser:
     _env_options(p, what="env")
     p.add_argument("--seed", type=_state, default=0, help="seed of the resets and of the policy's draws")
     p.add_argument("--out", required=True, help="dataset file to write (.npz)")
+    p.add_argument("--backend", choices=["serial", "ray"], default="serial",
+                   help="where the shards run (with --workers)")
+    p.add_argument("--address", default=None,
+                   help="Ray cluster: 'auto' or ray://HOST:PORT (default: start a local Ray)")
+    p.add_argument("--workers", type=_positive_int, default=None,
+                   help="collect in shards, this many at a time (the same data for any number)")
     p.set_defaults(func=_collect)
 
     p = command("estimate", "estimate the centroid reward from a dataset",
@@ -697,6 +717,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="fewer seeds and sizes")
     p.add_argument("--out", default=None,
                    help="results folder (default: benchmarks/results, with --quick benchmarks/results/quick)")
+    p.add_argument("--backend", choices=["serial", "ray"], default=None,
+                   help="run the benchmark's jobs here or on Ray (scripts on the sweep runner)")
+    p.add_argument("--address", default=None,
+                   help="Ray cluster: 'auto' or ray://HOST:PORT (default: start a local Ray)")
+    p.add_argument("--workers", type=_positive_int, default=None, help="jobs running at a time")
     p.set_defaults(func=_bench)
 
     p = command("demo", "the built-in scenario 1 end to end (under a minute)",
