@@ -7,13 +7,17 @@ The work is a flat list of independent jobs (plain JSON dicts), each computed by
 ``centroid_gym.scenarios.run_job``: one ``reference`` job per (scenario, target discount)
 estimates the expected optimal value under the paper's prior (the only sampled part of
 the prior criterion, shared by every method and seed), and one ``run`` job per
-(scenario, seed) runs every method. ``run_jobs`` maps the function over the jobs
-serially; a parallel runner can replace it, since the tables depend only on the list of
-job results.
+(scenario, seed) runs every method. :func:`centroid_gym.run_sweep` runs them, here
+(``--backend serial``, the default) or on Ray (``--backend ray [--address ...] [--workers
+N]``); the tables depend only on the list of job results, so both backends write the same
+bytes. Wall times are the one thing that differs between runs: they are printed and
+written to transfer_times.md only. ``--out-jobs DIR`` keeps each finished job's record
+there, so a killed run resumes where it stopped.
 
 Writes under benchmarks/results/: transfer.md (every row, mean ± standard error over
 seeds), transfer_summary.md (the summary table and the prose "where the centroid wins and
-loses", generated from the numbers), transfer.json (every job result), bar charts,
+loses", generated from the numbers), transfer.json (every job result), transfer_times.md
+(wall times), heatmaps,
 transfer_slip_sweep.png and transfer_panels_<scenario>.png; the full run also replaces
 the block between the transfer-summary markers in README.md and docs/transfer.md.
 ``--quick`` writes *_quick files and touches neither.
@@ -25,7 +29,7 @@ import argparse
 import json
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +48,7 @@ from centroid_gym.scenarios import (
     run_job,
     summarize,
 )
+from centroid_gym.sweep import add_sweep_arguments, run_sweep, sweep_options
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -106,15 +111,20 @@ def make_jobs(names: Sequence[str], seeds: Sequence[int], *, quick: bool) -> lis
     return jobs
 
 
-def run_jobs(fn: Callable[[dict[str, Any]], dict[str, Any]], jobs: Sequence[dict[str, Any]]) -> list[dict]:
-    """The serial runner: ``[fn(job) for job in jobs]``, with a progress line on stderr."""
-    out = []
-    t0 = time.perf_counter()
-    for i, job in enumerate(jobs):
-        out.append(fn(job))
-        label = f"{job['kind']} {job['scenario']} " + (f"seed {job['seed']}" if job["kind"] == "run" else "")
-        print(f"[{i + 1}/{len(jobs)} {time.perf_counter() - t0:6.0f} s] {label}", file=sys.stderr)
-    return out
+def run_jobs(
+    jobs: Sequence[dict[str, Any]], *, out_jobs: str | None = None, **sweep: Any
+) -> tuple[list[dict], list[str]]:
+    """Run the jobs through :func:`centroid_gym.run_sweep`; return the results of the jobs
+    that finished, in job order, and one line per failed job. A ``run`` job whose
+    scenario's reference failed cannot be normalised and is reported with it."""
+    records = run_sweep(run_job, jobs, out_dir=out_jobs, **sweep)
+    failed = [
+        f"{r.job['kind']} {r.job['scenario']} (seed {r.job['seed']}): {r.error}" for r in records if not r.ok
+    ]
+    lost = {r.job["scenario"] for r in records if not r.ok and r.job["kind"] == "reference"}
+    results = [r.result for r in records if r.ok and r.job["scenario"] not in lost]
+    failed += [f"every job of {name}: its reference job failed" for name in sorted(lost)]
+    return results, failed
 
 
 # -- aggregation: a function of the job results alone ------------------------------------------
@@ -308,12 +318,15 @@ def summary_text(results: list[dict], *, figures: str, budget: dict[str, int] = 
     return "\n".join(text) + "\n"
 
 
-def report(results: list[dict], names: Sequence[str], *, quick: bool, seconds: float, out: Path) -> str:
-    """Write the tables, the summary and the figures; return the full table."""
+def report(
+    results: list[dict], names: Sequence[str], *, quick: bool, failed: Sequence[str], out: Path
+) -> str:
+    """Write the tables, the summary and the figures; return the full table. Nothing
+    written here depends on wall times, so every backend writes the same bytes."""
     sfx = "_quick" if quick else ""
     flat = apply_references(results)
     rows = summarize(flat)
-    table = markdown_table(rows)
+    table = markdown_table(rows, times=False)
     refs = [r for r in results if r["kind"] == "reference"]
     conv = _convergence(results)
     budget = QUICK_BUDGET if quick else BASELINE_BUDGET
@@ -321,8 +334,8 @@ def report(results: list[dict], names: Sequence[str], *, quick: bool, seconds: f
     lines = [
         "# Transfer benchmark" + (" (quick run)" if quick else ""),
         "",
-        f"{max(r['seeds'] for r in rows)} seeds per scenario; {seconds:.0f} s in all on a shared "
-        "2-core machine (times are rough). Every cell is the mean ± the standard error over seeds.",
+        f"{max(r['seeds'] for r in rows)} seeds per scenario (wall times: transfer_times{sfx}.md). "
+        "Every cell is the mean ± the standard error over seeds.",
         "",
         "Columns: *subopt. (true r)*: normalised suboptimality under the true reward in M' "
         "(0 = oracle, 1 = uniform random policy). *E regret (paper prior)*: the expected regret "
@@ -408,11 +421,18 @@ def report(results: list[dict], names: Sequence[str], *, quick: bool, seconds: f
             f"{c['policy_walk_ess_median']:.1f} | {c.get('policy_walk_policy_change', float('nan')):.3f} | "
             f"{'yes' if c['policy_walk_change'] <= POLICY_WALK_TOL else 'no'} |"
         )
+    if failed:
+        lines += ["", "## Failed jobs", "", *(f"- {line}" for line in failed)]
     lines += ["", "## Every row", "", table]
     with atomic_open(out / f"transfer{sfx}.md", "w") as fh:
         fh.write("\n".join(lines))
     stripped = [
-        {**r, "results": [{k: v for k, v in row.items() if k != "policy"} for row in r["results"]]}
+        {
+            **r,
+            "results": [
+                {k: v for k, v in row.items() if k not in ("policy", "seconds")} for row in r["results"]
+            ],
+        }
         if r["kind"] == "run"
         else r
         for r in results
@@ -548,6 +568,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenarios", nargs="+", choices=list(SCENARIOS), default=None)
     parser.add_argument("--out", default=str(RESULTS), help="results folder")
     parser.add_argument("--save-jobs", default=None, help="also write the job results (with policies) here")
+    parser.add_argument("--out-jobs", default=None, help="folder of per-job records: a rerun resumes")
+    add_sweep_arguments(parser)
     parser.add_argument(
         "--from-jobs", default=None, help="aggregate the job results of an earlier --save-jobs (no runs)"
     )
@@ -562,16 +584,25 @@ def main(argv: list[str] | None = None) -> int:
     if args.from_jobs:
         with open(args.from_jobs) as fh:
             saved = json.load(fh)
-        results, seconds = saved["results"], saved["seconds"]
+        results, seconds, failed = saved["results"], saved["seconds"], saved.get("failed", [])
         names = list(dict.fromkeys(r["scenario"] for r in results))
     else:
-        results = run_jobs(run_job, make_jobs(names, seeds, quick=args.quick))
+        jobs = make_jobs(names, seeds, quick=args.quick)
+        results, failed = run_jobs(jobs, out_jobs=args.out_jobs, **sweep_options(args))
         seconds = time.perf_counter() - t0
         if args.save_jobs:
             with atomic_open(Path(args.save_jobs), "w") as fh:
-                json.dump({"results": results, "seconds": seconds}, fh)
-    table = report(results, names, quick=args.quick, seconds=seconds, out=out)
+                json.dump({"results": results, "seconds": seconds, "failed": failed}, fh)
+    table = report(results, names, quick=args.quick, failed=failed, out=out)
+    times = summarize(apply_references(results))
+    with atomic_open(out / f"transfer_times{'_quick' if args.quick else ''}.md", "w") as fh:
+        fh.write(
+            f"# Transfer benchmark: wall times\n\n{seconds:.0f} s in all ({args.backend} backend) "
+            "on a shared 2-core machine; per method, mean ± standard error over seeds of its estimation and "
+            "planning time (s).\n\n" + markdown_table(times, metrics=("seconds",))
+        )
     print(table)
+    print(f"{seconds:.0f} s in all; {len(failed)} failed job(s)" + "".join(f"\n  {f}" for f in failed))
     if not args.quick and out.resolve() == RESULTS.resolve():
         for path, prefix in (
             (ROOT / "README.md", "benchmarks/results/"),

@@ -1072,13 +1072,24 @@ def _fmt(mean: float, se: float, digits: int) -> str:
     return value + (f" ± {shown}" if float(shown) > 0 else "")
 
 
-def markdown_table(rows: Sequence[Mapping[str, Any]]) -> str:
+def markdown_table(
+    rows: Sequence[Mapping[str, Any]], *, times: bool = True, metrics: Sequence[str] | None = None
+) -> str:
     """The rows of :func:`summarize` as a markdown table: mean ± standard error over
     seeds; the prior criterion also shows (in brackets) its standard error from the
     normalisation's draws, shared by every method of the row group; the last columns are
-    the number of seeds and of demonstrations ``N``."""
+    the number of seeds and of demonstrations ``N``.
+
+    Args:
+        rows: the rows of :func:`summarize`.
+        times: include the wall-time column (the one figure that differs between two runs
+            of the same jobs).
+        metrics: the metric keys to show (default: every measured one).
+    """
     # A metric no row measured (e.g. the hypercube column without PolicyWalk) is left out.
-    metrics = [(k, h) for k, h in _METRICS if any(np.isfinite(r[k]) for r in rows)]
+    chosen = [(k, h) for k, h in _METRICS if metrics is None or k in metrics]
+    chosen = [(k, h) for k, h in chosen if times or k != "seconds"]
+    metrics = [(k, h) for k, h in chosen if any(np.isfinite(r[k]) for r in rows)]
     head = ["scenario", "gamma'", "method", *(h for _, h in metrics), "seeds", "N"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:

@@ -110,3 +110,20 @@ def test_collect_refuses_an_environment_its_spec_cannot_rebuild():
     env = Plain(gym.make("FrozenLake-v1"))
     with pytest.raises(ValueError, match="re-creates the environment on each worker"):
         cg.collect(env, np.full((16, 4), 0.25), n_episodes=5, backend="ray")
+
+
+def test_the_transfer_benchmark_writes_the_same_tables_on_both_backends(tmp_path):
+    # The transfer benchmark's jobs (a small scenario, two seeds) through both backends:
+    # the written tables must be the same bytes (only the times file may differ).
+    import importlib.util
+
+    root = Path(__file__).resolve().parent.parent
+    spec = importlib.util.spec_from_file_location("transfer_bench", root / "benchmarks" / "transfer.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    args = ["--quick", "--scenarios", "start-shift-opt", "--seeds", "2"]
+    assert bench.main([*args, "--out", str(tmp_path / "serial")]) == 0
+    assert bench.main([*args, "--out", str(tmp_path / "ray"), "--backend", "ray", "--workers", "2"]) == 0
+    for name in ("transfer_quick.md", "transfer_summary_quick.md", "transfer_quick.json"):
+        assert (tmp_path / "serial" / name).read_bytes() == (tmp_path / "ray" / name).read_bytes(), name
+    assert "start-shift-opt" in (tmp_path / "serial" / "transfer_quick.md").read_text()
