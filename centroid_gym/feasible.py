@@ -103,6 +103,52 @@ def _opt_like_advantage(
     return adv, best
 
 
+def _support_and_advantage(
+    mdp: TabularMDP,
+    pi: np.ndarray,
+    *,
+    model: str,
+    lam: float,
+    c2_default: float,
+    advantage_bound: float | None,
+    support_mask: Any,
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """The expert's support ``(S,)`` bool, the advantage it fixes there ``(S, A)`` (MCE
+    and BIRL; zeros for OPT) and the advantage bound ``C2`` (the default raised to what
+    the expert needs, or the given one, checked)."""
+    S, A = mdp.n_states, mdp.n_actions
+    if support_mask is None:
+        on = support(mdp, pi)
+    else:
+        on = np.asarray(support_mask)
+        if on.shape != (S,) or on.dtype != np.bool_:
+            raise ValueError(f"support_mask must be a bool array of shape ({S},), got {describe(on)}")
+    # The advantage on the support, fixed by the expert for MCE and BIRL.
+    fixed, needed = np.zeros((S, A)), 0.0
+    if model != "opt":
+        zero = on[:, None] & (pi <= 0.0)
+        if zero.any():
+            s, a = np.argwhere(zero)[0]
+            raise ValueError(
+                f"expert_policy must be positive on every action of the support for model={model!r} "
+                f"(its feasible set needs log pi), but pi({a} | {s}) = 0; clip it at a pi_min > 0"
+            )
+        with np.errstate(divide="ignore"):
+            log_pi = np.log(np.where(on[:, None], pi, 1.0))
+        fixed = lam * (log_pi if model == "mce" else log_pi - log_pi.max(axis=1, keepdims=True))
+        needed = float(np.abs(fixed).max())
+    if advantage_bound is None:
+        c2 = max(c2_default, needed)
+    else:
+        c2 = check_positive(advantage_bound, name="advantage_bound")
+        if needed > c2:
+            raise ValueError(
+                f"advantage_bound={c2:g} is below the expert's largest |advantage| {needed:.6g} "
+                f"({model.upper()} with temperature {lam:g}): the prior gives its feasible set no mass"
+            )
+    return on, fixed, c2
+
+
 def sample_feasible_rewards(
     mdp: TabularMDP,
     expert_policy: Any,
@@ -162,37 +208,11 @@ def sample_feasible_rewards(
     lam = check_positive(temperature, name="temperature")
     c1_default, c2_default = default_bounds(model, gamma=gamma, n_actions=A, temperature=lam)
     c1 = c1_default if value_bound is None else check_positive(value_bound, name="value_bound")
-    if support_mask is None:
-        on = support(mdp, pi)
-    else:
-        on = np.asarray(support_mask)
-        if on.shape != (S,) or on.dtype != np.bool_:
-            raise ValueError(f"support_mask must be a bool array of shape ({S},), got {describe(on)}")
+    on, fixed, c2 = _support_and_advantage(
+        mdp, pi, model=model, lam=lam, c2_default=c2_default, advantage_bound=advantage_bound,
+        support_mask=support_mask,
+    )
     out = np.flatnonzero(~on)
-
-    # The advantage on the support, fixed by the expert for MCE and BIRL.
-    fixed, needed = np.zeros((S, A)), 0.0
-    if model != "opt":
-        zero = on[:, None] & (pi <= 0.0)
-        if zero.any():
-            s, a = np.argwhere(zero)[0]
-            raise ValueError(
-                f"expert_policy must be positive on every action of the support for model={model!r} "
-                f"(its feasible set needs log pi), but pi({a} | {s}) = 0; clip it at a pi_min > 0"
-            )
-        with np.errstate(divide="ignore"):
-            log_pi = np.log(np.where(on[:, None], pi, 1.0))
-        fixed = lam * (log_pi if model == "mce" else log_pi - log_pi.max(axis=1, keepdims=True))
-        needed = float(np.abs(fixed).max())
-    if advantage_bound is None:
-        c2 = max(c2_default, needed)
-    else:
-        c2 = check_positive(advantage_bound, name="advantage_bound")
-        if needed > c2:
-            raise ValueError(
-                f"advantage_bound={c2:g} is below the expert's largest |advantage| {needed:.6g} "
-                f"({model.upper()} with temperature {lam:g}): the prior gives its feasible set no mass"
-            )
 
     # Advantage term A(s, a) of every draw: (n, S, A).
     if model == "opt":
@@ -292,34 +312,10 @@ def feasible_reward_mean(
     c2_default = default_bounds(model, gamma=gamma, n_actions=A, temperature=lam)[1]
     if value_bound is not None:
         check_positive(value_bound, name="value_bound")  # the value term has mean 0 whatever C1
-    if support_mask is None:
-        on = support(mdp, pi)
-    else:
-        on = np.asarray(support_mask)
-        if on.shape != (S,) or on.dtype != np.bool_:
-            raise ValueError(f"support_mask must be a bool array of shape ({S},), got {describe(on)}")
-    fixed, needed = np.zeros((S, A)), 0.0
-    if model != "opt":
-        zero = on[:, None] & (pi <= 0.0)
-        if zero.any():
-            s, a = np.argwhere(zero)[0]
-            raise ValueError(
-                f"expert_policy must be positive on every action of the support for model={model!r} "
-                f"(its feasible set needs log pi), but pi({a} | {s}) = 0; clip it at a pi_min > 0"
-            )
-        with np.errstate(divide="ignore"):
-            log_pi = np.log(np.where(on[:, None], pi, 1.0))
-        fixed = lam * (log_pi if model == "mce" else log_pi - log_pi.max(axis=1, keepdims=True))
-        needed = float(np.abs(fixed).max())
-    if advantage_bound is None:
-        c2 = max(c2_default, needed)
-    else:
-        c2 = check_positive(advantage_bound, name="advantage_bound")
-        if needed > c2:
-            raise ValueError(
-                f"advantage_bound={c2:g} is below the expert's largest |advantage| {needed:.6g} "
-                f"({model.upper()} with temperature {lam:g}): the prior gives its feasible set no mass"
-            )
+    on, fixed, c2 = _support_and_advantage(
+        mdp, pi, model=model, lam=lam, c2_default=c2_default, advantage_bound=advantage_bound,
+        support_mask=support_mask,
+    )
     if model == "opt":
         mean = np.where(on[:, None] & (pi > 0.0), 0.0, -c2 / 2.0)
     else:
