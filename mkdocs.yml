@@ -69,6 +69,7 @@ nav:
       - Hard constraints: hard-constraints.md
       - Beyond tabular: classic_control.md
       - Command line: cli.md
+      - Distributed sweeps: distributed.md
       - Reliability: reliability.md
   - Results:
       - Transfer benchmark: transfer.md

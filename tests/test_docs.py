@@ -25,9 +25,7 @@ FENCE = re.compile(r"^```(\S*)([^\n]*)$", re.MULTILINE)
 LINK = re.compile(r"\]\(((?:docs|benchmarks)/[^)#\s]+)(?:#([^)\s]+))?\)")
 HEADING = re.compile(r"^#{1,6} (.+)$", re.MULTILINE)
 #: Pages of the documentation written alongside this one; the README may link to them first.
-PENDING_PAGES = {
-    "docs/distributed.md",
-}
+PENDING_PAGES: set[str] = set()
 CODE_BLOCK = re.compile(r"^```.*?^```", re.MULTILINE | re.DOTALL)
 
 
