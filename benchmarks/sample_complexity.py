@@ -25,7 +25,8 @@ own seed, so ``--backend ray [--address ADDR] [--workers K]`` runs them on Ray a
 the same table as the default serial run; ``--out-jobs DIR`` keeps one record per job
 there and a rerun skips the jobs already done.
 
-Writes benchmarks/results/sample_complexity.md and sample_complexity.png.
+Writes benchmarks/results/sample_complexity.md and sample_complexity.png (``--quick``:
+sample_complexity_quick.*).
 """
 
 from __future__ import annotations
@@ -210,7 +211,8 @@ def main(argv: list[str] | None = None) -> int:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     fig.tight_layout()
-    save_figure(fig, out / "sample_complexity.png")
+    sfx = "_quick" if args.quick else ""  # a quick run never overwrites the full results
+    save_figure(fig, out / f"sample_complexity{sfx}.png")
 
     head = ["model", "N", "measured", "bound", "transfer loss", "loss bound"]
     lines = [
@@ -232,7 +234,7 @@ def main(argv: list[str] | None = None) -> int:
         *("| " + " | ".join(map(str, r)) + " |" for r in rows),
         "",
     ]
-    with atomic_open(out / "sample_complexity.md", "w") as fh:
+    with atomic_open(out / f"sample_complexity{sfx}.md", "w") as fh:
         fh.write("\n".join(lines))
     print("\n".join(lines))
     print(f"{len(jobs)} jobs, {time.perf_counter() - t0:.1f} s in all ({args.backend})")

@@ -75,8 +75,8 @@ def test_plot_writes_panels(tmp_path):
 def test_bench_runs_a_benchmark_script(tmp_path):
     out = tmp_path / "results"
     assert main(["bench", "sample-complexity", "--quick", "--out", str(out)]) == 0
-    table = (out / "sample_complexity.md").read_text()
-    assert (out / "sample_complexity.png").read_bytes()[:4] == b"\x89PNG"
+    table = (out / "sample_complexity_quick.md").read_text()
+    assert (out / "sample_complexity_quick.png").read_bytes()[:4] == b"\x89PNG"
     rows = [r.split("|") for r in table.splitlines() if r.startswith("| MCE")]
     # The measured error stays below the theorem's bound at every N.
     assert rows and all(float(r[3]) < float(r[4]) for r in rows)

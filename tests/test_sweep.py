@@ -109,9 +109,10 @@ def test_cli_bench_passes_the_sweep_options_on_only_when_given(monkeypatch):
     from centroid_gym import cli
 
     seen = []
-    monkeypatch.setattr(cli.subprocess, "call", lambda cmd: seen.append(cmd) or 0)
+    monkeypatch.setattr(cli.subprocess, "call", lambda cmd, **kwargs: seen.append(cmd) or 0)
     assert cli.main(["bench", "sample-complexity", "--quick", "--backend", "ray", "--address", "auto",
                      "--workers", "3"]) == 0
-    assert seen[-1][-7:] == ["--quick", "--backend", "ray", "--address", "auto", "--workers", "3"]
+    assert "--quick" in seen[-1]
+    assert seen[-1][-6:] == ["--backend", "ray", "--address", "auto", "--workers", "3"]
     assert cli.main(["bench", "transfer", "--quick"]) == 0
     assert not {"--backend", "--address", "--workers"} & set(seen[-1])
