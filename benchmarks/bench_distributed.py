@@ -10,7 +10,8 @@ work, so the ratios are the figure, not the seconds):
 Every figure is the median of 3 runs, the runs of the compared settings interleaved.
 
 1. Ray start-up: ``ray.init`` of a local instance with 2 CPUs.
-2. A real sweep: every dataset job of the sample-complexity benchmark
+2. Real sweeps: the job list of ``benchmarks/transfer.py --quick``, and every dataset job
+   of the sample-complexity benchmark
    (``benchmarks/sample_complexity.py``: 3 models x 8 N x 20 datasets = 480 jobs; quick:
    6 N x 6 = 108), through ``run_sweep`` serially, on Ray with 2 workers, and on Ray with
    10 jobs per task (``batch=10``); the result tables are checked to be the same bytes.
@@ -150,6 +151,21 @@ def main(argv: list[str] | None = None) -> int:
     print(f"sample-complexity sweep ({len(jobs)} jobs): serial {s_serial:.2f} s, ray {s_ray:.2f} s, "
           f"same table: {same}", flush=True)
 
+    # 2b. The transfer benchmark's --quick job list (its tables leave wall times out).
+    import transfer as tb
+
+    t_jobs = tb.make_jobs(list(tb.QUICK), [0, 1], quick=True)
+
+    def transfer_table(results) -> str:
+        return tb.markdown_table(tb.summarize(tb.apply_references([r.result for r in results])), times=False)
+
+    m = interleaved({"serial": lambda: run_sweep(tb.run_job, t_jobs),
+                     "ray": lambda: run_sweep(tb.run_job, t_jobs, backend="ray", workers=workers)}, repeats)
+    (s_tr, t_tr, tr_serial), (s_tr_ray, t_tr_ray, tr_ray) = m["serial"], m["ray"]
+    same_tr = transfer_table(tr_serial) == transfer_table(tr_ray)
+    print(f"transfer --quick sweep ({len(t_jobs)} jobs): serial {s_tr:.2f} s, ray {s_tr_ray:.2f} s, "
+          f"same table: {same_tr}", flush=True)
+
     # 3. A synthetic CPU-bound sweep.
     n_iter = 400_000 if args.quick else 1_000_000
     spin_jobs = [{"seed": i, "n": n_iter} for i in range(20 if args.quick else 40)]
@@ -198,6 +214,9 @@ def main(argv: list[str] | None = None) -> int:
         return f"{sum(r.seconds for r in results) / wall[-1]:.2f}"
 
     sweep_rows = [
+        [f"transfer --quick ({len(t_jobs)} jobs)", f"{s_tr:.2f} s", f"{s_tr_ray:.2f} s",
+         f"{s_tr / s_tr_ray:.2f}x", busy(tr_ray, t_tr_ray), "yes" if same_tr else "NO",
+         f"{times(t_tr)} / {times(t_tr_ray)}"],
         [f"sample-complexity datasets ({len(jobs)} jobs)", f"{s_serial:.2f} s", f"{s_ray:.2f} s",
          f"{s_serial / s_ray:.2f}x", busy(res_ray, t_ray), "yes" if same else "NO",
          f"{times(t_serial)} / {times(t_ray)}"],
@@ -227,8 +246,10 @@ def main(argv: list[str] | None = None) -> int:
              f"{repeats} runs, the runs of the compared settings interleaved. `ray.init` took "
              f"{t_init:.1f} s (excluded below; workers were warmed with one trivial task each)."),
             ("Sweeps: serial vs Ray", sweep_table + "\n\n" + (
-                "The sample-complexity sweep is the job list of `benchmarks/sample_complexity.py` "
-                "(the transfer benchmark is not on the runner yet). *Jobs at once*: the sum of the "
+                "The transfer sweep is the job list of `benchmarks/transfer.py --quick` (references "
+                "and runs of its quick scenarios, 2 seeds; *same table* compares its written table); "
+                "the sample-complexity sweep is the job list of `benchmarks/sample_complexity.py`. "
+                "*Jobs at once*: the sum of the "
                 "jobs' own wall times (measured on the workers) over the sweep's wall time, in the "
                 f"last Ray run: how many of the {workers} workers the runner kept busy. It does not "
                 "depend on how much of the cores the machine's other work leaves (every job is "
