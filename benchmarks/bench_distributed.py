@@ -263,8 +263,12 @@ def main(argv: list[str] | None = None) -> int:
                 f"{max(sweep._MIN_WINDOW, sweep._WINDOW_PER_CPU * workers)} tasks submitted ahead), "
                 "paid once per job. "
                 "Jobs of a second or more amortise it to under 1%; the sample-complexity jobs, about "
-                f"{s_serial / len(jobs) * 1e3:.0f} ms each, do not, which is why that sweep gains less "
-                f"unless `batch={BATCH}` runs {BATCH} of them per task.")),
+                f"{s_serial / len(jobs) * 1e3:.0f} ms each, do not: "
+                + (f"`batch={BATCH}` (that many jobs per task) cut that sweep from {s_ray:.2f} s to "
+                   f"{s_bat:.2f} s." if s_bat < s_ray else
+                   f"in this run `batch={BATCH}` (that many jobs per task) did not help ({s_bat:.2f} s "
+                   f"against {s_ray:.2f} s): with so few tasks in flight the per-run spread on this "
+                   "shared machine (see *all runs*) is larger than the overhead it saves."))),
             ("Parallel collection", collect_table + "\n\n" + (
                 f"`collect_counts` of an MCE expert (temperature 0.1) in the 10x10 grid with slip 0.1, "
                 f"{n_episodes:,} episodes of exactly {horizon} steps (the grid never terminates), "

@@ -1106,6 +1106,16 @@ def markdown_table(
     return "\n".join(lines) + "\n"
 
 
+def _goal_cells(reward: np.ndarray) -> np.ndarray | None:
+    """``(S,)`` bool: the cells of the largest positive reward when the reward is a function
+    of the state alone (the grids); ``None`` otherwise (a reward paid on entering a cell,
+    as in FrozenLake, sits on its neighbours, which are not the goal)."""
+    r = np.asarray(reward)
+    if not np.all(r == r[:, :1]) or r.max() <= 0:
+        return None
+    return r[:, 0] == r.max()
+
+
 def plot_run(
     run: ScenarioRun,
     path: Any,
@@ -1121,7 +1131,8 @@ def plot_run(
     if sc.grid is None:
         raise ValueError(f"scenario {sc.name!r} has no grid layout to draw (its states are not cells)")
     expert = expert_panel_inputs(run)
-    panels = [PolicyPanel(run.expert, f"expert in M (gamma={sc.gamma:g})", **expert)]
+    goal = _goal_cells(run.source.reward)
+    panels = [PolicyPanel(run.expert, f"expert in M (gamma={sc.gamma:g})", goal=goal, **expert)]
     wanted = [f"centroid-{sc.model}" if m == "centroid" else m for m in methods]
     for g, target in run.targets.items():
         forbidden = target.cost.max(axis=1) > 0 if sc.budget is not None else None
@@ -1140,9 +1151,16 @@ def plot_run(
                     occupancy=occupancy(target.mdp, pi),
                     start=np.asarray(target.mdp.initial),
                     forbidden=forbidden,
+                    goal=_goal_cells(target.reward),
                 )
             )
-    return plot_policy_panels(panels, shape=sc.grid, directions=sc.directions, path=path)
+    # The arrows are actions, drawn as the move they make in M: a target that changes the
+    # dynamics (reversed arrows, slips) moves the agent elsewhere, which the shading shows.
+    caption = (
+        "Arrows: the action chosen in each cell, drawn as the move it makes in M; where M' changes "
+        "the dynamics the agent may move elsewhere (the shading shows where it goes)."
+    )
+    return plot_policy_panels(panels, shape=sc.grid, directions=sc.directions, path=path, caption=caption)
 
 
 def run_from_job(result: Mapping[str, Any]) -> ScenarioRun:
