@@ -20,6 +20,7 @@ runner); :func:`apply_references` and :func:`summarize` aggregate their results.
 
 from __future__ import annotations
 
+import textwrap
 import time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
@@ -1160,6 +1161,7 @@ def plot_run(
         "Arrows: the action chosen in each cell, drawn as the move it makes in M; where M' changes "
         "the dynamics the agent may move elsewhere (the shading shows where it goes)."
     )
+    caption = textwrap.fill(caption, width=max(60, 40 * len(panels)))  # within the figure's width
     return plot_policy_panels(panels, shape=sc.grid, directions=sc.directions, path=path, caption=caption)
 
 
