@@ -345,6 +345,12 @@ def evaluate_returns(
     """
     n_episodes = check_int(n_episodes, name="n_episodes", minimum=1)
     max_steps = check_int(max_steps, name="max_steps", minimum=1)
+    if not isinstance(deterministic, bool | np.bool_):
+        raise TypeError(f"deterministic must be True or False, got {describe(deterministic)}")
+    if seed is not None:
+        seed = check_int(seed, name="seed", minimum=0)
+    if not isinstance(env, gym.Env):
+        raise TypeError(f"env must be a gymnasium.Env (not a VecEnv), got {describe(env)}")
     if not hasattr(model, "predict"):
         raise TypeError(f"model must have predict(obs, deterministic=...), got {describe(model)}")
     centroid = np.zeros(n_episodes)

@@ -36,7 +36,7 @@ from centroid_gym._archive import (
     smallest_unsigned,
     write_archive,
 )
-from centroid_gym._checks import check_int, describe
+from centroid_gym._checks import check_bool, check_int, describe
 from centroid_gym.data import Demonstrations, _check_json, _copy_json
 
 __all__ = ["Counts"]
@@ -282,7 +282,7 @@ class Counts:
 
     def table(self, *, first_visit: bool = False) -> np.ndarray:
         """``(S, A)`` int64: :attr:`first_visit` if ``first_visit`` else :attr:`every_visit`."""
-        return self.first_visit if first_visit else self.every_visit
+        return self.first_visit if check_bool(first_visit, name="first_visit") else self.every_visit
 
     def __eq__(self, other: object) -> bool:
         """Exact equality of both tables, ``n_episodes`` and the metadata."""

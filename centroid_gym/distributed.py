@@ -27,7 +27,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from centroid_gym._checks import check_int, describe
+from centroid_gym._checks import check_bool, check_int, describe
 from centroid_gym.counts import Counts
 from centroid_gym.data import Demonstrations, _check_json
 from centroid_gym.recording import collect, env_metadata
@@ -156,6 +156,9 @@ def collect_shards(
         horizon = check_int(horizon, name="horizon", minimum=1)
     if not isinstance(counts, bool):
         raise TypeError(f"counts must be a bool, got {describe(counts)}")
+    if progress is not None and not isinstance(progress, bool | np.bool_):  # None: off, as False
+        raise TypeError(f"progress must be a bool or None, got {describe(progress)}")
+    deterministic = check_bool(deterministic, name="deterministic")
     if metadata is not None:
         if not isinstance(metadata, dict):
             raise TypeError(f"metadata must be a dict, got {describe(metadata)}")

@@ -29,7 +29,14 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from centroid_gym._checks import as_float_array, check_policy, check_reward, describe
+from centroid_gym._checks import (
+    as_float_array,
+    check_int,
+    check_policy,
+    check_positive,
+    check_reward,
+    describe,
+)
 from centroid_gym.mdp import TabularMDP, check_mdp
 from centroid_gym.planning import occupancy, plan
 
@@ -245,6 +252,8 @@ def optimal_values(
             reverse), or a start from which the hard constraint cannot be met.
     """
     mdp = check_mdp(mdp)
+    tol = check_positive(tol, name="tol")
+    max_iter = check_int(max_iter, name="max_iter", minimum=1)
     S, A, gamma = mdp.n_states, mdp.n_actions, mdp.gamma
     R = as_float_array(rewards, name="rewards")
     if R.ndim != 3 or R.shape[1:] != (S, A) or R.shape[0] < 1:
@@ -289,6 +298,16 @@ def optimal_values(
     return mdp.initial @ mid
 
 
+def _finite(value: Any, *, name: str, allow_nan: bool = False) -> float:
+    """``value`` as a finite float (or NaN with ``allow_nan``): a real number, not a bool
+    or a string."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | float | np.integer | np.floating):
+        raise TypeError(f"{name} must be a number, got {describe(value)}")
+    if not (np.isfinite(value) or (allow_nan and np.isnan(value))):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return float(value)
+
+
 def control_variate_mean(y: Any, x: Any, x_mean: float) -> Estimate:
     """The mean of ``y: (n,)`` with the control variate ``x: (n,)`` whose exact mean is
     ``x_mean``: ``mean(y) - b (mean(x) - x_mean)`` with the regression coefficient
@@ -296,6 +315,7 @@ def control_variate_mean(y: Any, x: Any, x_mean: float) -> Estimate:
     ``std(y - b x) / sqrt(n)``. The estimated ``b`` adds a bias of order ``1/n`` only."""
     y = as_float_array(y, name="y")
     x = as_float_array(x, name="x")
+    x_mean = _finite(x_mean, name="x_mean")
     if y.ndim != 1 or x.shape != y.shape or y.size < 2:
         raise ValueError(
             f"y and x must be (n,) arrays of the same shape with n >= 2, got {y.shape}, {x.shape}"
@@ -328,6 +348,16 @@ def normalized_regret(
     """``(M - J(pi)) / (M - J(unif))`` with ``M`` an estimate of the expected optimal value,
     and its standard error by the delta method: ``|J(pi) - J(unif)| / (M - J(unif))^2``
     times the error of ``M``. ``(nan, nan)`` when ``M <= J(unif)``."""
+    # Numbers only; a NaN (a missing reference) propagates to a NaN estimate.
+    value, uniform_value, optimal_value, optimal_stderr = (
+        _finite(v, name=k, allow_nan=True)
+        for v, k in (
+            (value, "value"),
+            (uniform_value, "uniform_value"),
+            (optimal_value, "optimal_value"),
+            (optimal_stderr, "optimal_stderr"),
+        )
+    )
     scale = optimal_value - uniform_value
     if not scale > 1e-12 * max(1.0, abs(optimal_value)):
         return Estimate(float("nan"), float("nan"))

@@ -34,7 +34,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from centroid_gym._checks import check_choice, check_int, check_positive, describe
+from centroid_gym._checks import check_action, check_choice, check_int, check_positive, check_real, describe
 from centroid_gym.data import Demonstrations, _as_index_array
 
 __all__ = [
@@ -205,6 +205,22 @@ def collect_observations(
 
 
 # -- the learned centroid ----------------------------------------------------------------
+def _as_obs_array(obs: Any) -> np.ndarray:
+    """``obs`` as a float64 array; complex values and non-numbers are refused (a cast
+    would drop the imaginary part, or fail with numpy's message)."""
+    check_real(obs, name="obs")
+    try:
+        arr = np.asarray(obs)
+        check_real(arr, name="obs")  # a list of complex numbers
+        if arr.dtype.kind not in "biuf":  # text, objects: numpy would parse "1.0" as 1.0
+            raise TypeError(f"obs must be an array of numbers, got {describe(obs)}")
+        return arr.astype(np.float64, copy=False)
+    except (TypeError, ValueError) as exc:
+        if str(exc).startswith("obs must"):
+            raise
+        raise TypeError(f"obs must be an array of numbers, got {describe(obs)}") from None
+
+
 class LearnedCentroid:
     """The MCE or BIRL centroid with the expert's policy learned by a classifier
     ``pi_theta(a | obs)`` (an extension beyond the paper's tabular theorems: see the
@@ -265,7 +281,9 @@ class LearnedCentroid:
         if pi_min > 1.0:
             raise ValueError(f"pi_min must lie in (0, 1], got {pi_min!r}")
         self.pi_min = pi_min
-        if isinstance(hidden, int) or not all(isinstance(h, int) and h >= 1 for h in hidden):
+        if isinstance(hidden, int | str) or not all(
+            isinstance(h, int | np.integer) and not isinstance(h, bool) and h >= 1 for h in hidden
+        ):
             raise TypeError(f"hidden must be a sequence of ints >= 1, got {describe(hidden)}")
         self.hidden = tuple(int(h) for h in hidden)
         self.max_epochs = check_int(max_epochs, name="max_epochs", minimum=1)
@@ -279,8 +297,12 @@ class LearnedCentroid:
         self.val_fraction = float(val_fraction)
         self.batch_size = check_int(batch_size, name="batch_size", minimum=1)
         self.learning_rate = check_positive(learning_rate, name="learning_rate")
-        if isinstance(weight_decay, bool) or not isinstance(weight_decay, int | float) or weight_decay < 0:
-            raise ValueError(f"weight_decay must be a number >= 0, got {weight_decay!r}")
+        if (
+            isinstance(weight_decay, bool)
+            or not isinstance(weight_decay, int | float)
+            or not 0 <= weight_decay < math.inf
+        ):
+            raise ValueError(f"weight_decay must be a finite number >= 0, got {weight_decay!r}")
         self.weight_decay = float(weight_decay)
         self.seed = check_int(seed, name="seed", minimum=0)
         self.n_threads = None if n_threads is None else check_int(n_threads, name="n_threads", minimum=1)
@@ -304,7 +326,7 @@ class LearnedCentroid:
         """
         import torch
 
-        X = np.asarray(obs, dtype=np.float64)
+        X = _as_obs_array(obs)
         if X.ndim != 2 or X.shape[0] < 1 or X.shape[1] < 1:
             raise ValueError(f"obs must be a (T, d) array with T, d >= 1, got {describe(X)}")
         if not np.all(np.isfinite(X)):
@@ -385,7 +407,7 @@ class LearnedCentroid:
             raise RuntimeError("LearnedCentroid needs fit() before predicting")
 
     def _batch(self, obs: Any) -> tuple[np.ndarray, bool]:
-        X = np.asarray(obs, dtype=np.float64)
+        X = _as_obs_array(obs)
         single = X.ndim == 1
         X = X[None] if single else X
         if X.ndim != 2 or X.shape[1] != self.n_features_:
@@ -393,8 +415,9 @@ class LearnedCentroid:
                 f"obs must have shape ({self.n_features_},) or (n, {self.n_features_}), "
                 f"got shape {np.shape(obs)}"
             )
-        if np.isnan(X).any():
-            raise ValueError("obs must not hold NaN")
+        if not np.all(np.isfinite(X)):
+            bad = X[~np.isfinite(X)][0]
+            raise ValueError(f"obs must be finite (not hold NaN or inf), got {bad}")
         return X, single
 
     def log_policy(self, obs: Any) -> np.ndarray:
@@ -438,6 +461,8 @@ class LearnedCentroid:
         if table.ndim == 1:
             if a.shape != ():
                 raise ValueError(f"action must be a scalar for one observation, got shape {a.shape}")
+            if not 0 <= int(a) < self.n_actions_:  # a negative index would read another action
+                raise ValueError(f"action must lie in [0, {self.n_actions_}), got {int(a)}")
             return float(table[int(a)])
         if a.shape != (table.shape[0],):
             raise ValueError(f"action must have shape ({table.shape[0]},), got shape {a.shape}")
@@ -600,7 +625,8 @@ class LearnedCentroidReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
         """Step and return ``reward(obs, action)`` for the observation the action was taken at."""
         if self._obs is None:
             raise RuntimeError("LearnedCentroidReward.step() called before reset()")
-        a = np.asarray(action).reshape(1).astype(np.int64) - self._a0
+        # Integers only: a float would be truncated to another action, a bool read as 0 or 1.
+        a = np.array([check_action(action)], dtype=np.int64) - self._a0
         r = float(np.asarray(self._fn(self._obs, a)).reshape(()))
         obs, original, terminated, truncated, info = self.env.step(action)
         info["original_reward"] = original

@@ -108,11 +108,33 @@ class JobResult:
 def _canonical(job: Any, *, name: str) -> str:
     if not isinstance(job, Mapping):
         raise TypeError(f"{name} must be a dict (a JSON object), got {describe(job)}")
+    bad = _non_str_key(job)
+    if bad is not None:  # json.dumps would turn 1 into "1" (and merge 1 with "1")
+        raise TypeError(f"{name} must be JSON-able with str keys, got the key {bad!r}")
     try:
         return json.dumps(job, sort_keys=True, separators=(",", ":"), allow_nan=False)
     except (TypeError, ValueError) as exc:
         msg = f"{name} must be JSON-able (str keys; numbers, strings, lists, dicts): {exc}"
         raise TypeError(msg) from None
+
+
+def _non_str_key(x: Any, depth: int = 0) -> Any:
+    """The first dict key under ``x`` that is not a string, else ``None``."""
+    if depth > 64:  # json.dumps reports the deeper cases (and cycles) itself
+        return None
+    if isinstance(x, Mapping):
+        for k, v in x.items():
+            if not isinstance(k, str):
+                return k
+            bad = _non_str_key(v, depth + 1)
+            if bad is not None:
+                return bad
+    elif isinstance(x, list | tuple):
+        for v in x:
+            bad = _non_str_key(v, depth + 1)
+            if bad is not None:
+                return bad
+    return None
 
 
 def job_key(job: Mapping[str, Any]) -> str:
@@ -378,8 +400,13 @@ def run_sweep(
         seen[key] = i
     if backend == "ray":
         import_ray()  # fail before anything is read or written
+    if out_dir is not None and not isinstance(out_dir, str | os.PathLike):
+        msg = f"out_dir must be None or a folder path (str or os.PathLike), got {describe(out_dir)}"
+        raise TypeError(msg)
     folder = None if out_dir is None else Path(out_dir)
     if folder is not None:
+        if folder.exists() and not folder.is_dir():
+            raise ValueError(f"out_dir must be a folder, got {str(folder)!r}, which is a file")
         folder.mkdir(parents=True, exist_ok=True)
 
     results: list[JobResult | None] = [None] * len(canon)

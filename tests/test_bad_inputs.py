@@ -665,6 +665,112 @@ CASES += [
     ("save onto a folder", lambda t: DEMOS.save(t), ValueError, "it is a folder"),
 ]
 
+
+# -- the review of this round's public names ----------------------------------------------
+def _fitted(d: int = 2) -> cg.LearnedCentroid:
+    """A tiny fitted LearnedCentroid on ``d`` features and 2 actions."""
+    x = np.random.default_rng(0).normal(size=(20, d))
+    return cg.LearnedCentroid(hidden=(), max_epochs=1, val_fraction=0).fit(x, (x[:, 0] > 0).astype(int))
+
+
+def _learned_step(action: object) -> object:
+    """One step of CartPole under a LearnedCentroidReward, taking ``action``."""
+    return _stepped(cg.LearnedCentroidReward(gym.make("CartPole-v1"), _fitted(4)), action)
+
+
+def _mountain_car_bins(**kw: object) -> ce.DiscretizeObservation:
+    return ce.DiscretizeObservation(gym.make("MountainCar-v0"), bins=3, **kw)
+
+
+def _table_fn() -> Callable:
+    """The lookup of a (9, 3) reward table through MountainCar's 3 x 3 bins."""
+    return _mountain_car_bins().reward_fn(np.arange(27.0).reshape(9, 3))
+
+
+def _sweep_job(job: dict) -> dict:
+    return dict(job)
+
+
+COUNTS = cg.Counts(every_visit=[[1, 0], [0, 1]], first_visit=[[1, 0], [0, 0]], n_episodes=1)
+
+CASES += [
+    # A negative action would index another action's reward; a float or bool action be cast.
+    ("LearnedCentroid.reward negative action", lambda t: _fitted().reward(np.zeros(2), -1), ValueError,
+     "action must lie in [0, 2), got -1"),
+    ("LearnedCentroidReward float action", lambda t: _learned_step(1.7), TypeError,
+     "action must be an integer of the Discrete action space, got 1.7"),
+    ("LearnedCentroidReward bool action", lambda t: _learned_step(True), TypeError,
+     "action must be an integer of the Discrete action space, got True"),
+    ("reward_fn negative action (would wrap to the last)", lambda t: _table_fn()(np.array([-0.5, 0.0]), -1),
+     ValueError, "action must lie in [0, 3), got -1"),
+    ("reward_fn float action (would be truncated)", lambda t: _table_fn()(np.array([-0.5, 0.0]), 1.7),
+     TypeError, "action must be 1 integer(s), one per observation, got 1.7"),
+    # Complex observations are refused, never cast to their real part.
+    ("LearnedCentroid.fit complex obs",
+     lambda t: cg.LearnedCentroid().fit(np.ones((4, 2)) + 1j, [0, 1, 0, 1]), TypeError,
+     "obs must hold real numbers"),
+    ("LearnedCentroid.fit text obs", lambda t: cg.LearnedCentroid().fit([["1.0", "2"]], [0]), TypeError,
+     "obs must be an array of numbers"),
+    ("LearnedCentroid.predict complex obs", lambda t: _fitted().predict(np.ones(2) + 1j), TypeError,
+     "obs must hold real numbers"),
+    ("LearnedCentroid.predict infinite obs", lambda t: _fitted().predict(np.array([np.inf, 0.0])),
+     ValueError, "obs must be finite (not hold NaN or inf), got inf"),
+    ("LearnedCentroid hidden of bools", lambda t: cg.LearnedCentroid(hidden=(True,)), TypeError,
+     "hidden must be a sequence of ints >= 1, got (True,)"),
+    ("LearnedCentroid NaN weight_decay", lambda t: cg.LearnedCentroid(weight_decay=float("nan")),
+     ValueError, "weight_decay must be a finite number >= 0, got nan"),
+    ("DiscretizeObservation complex low", lambda t: _mountain_car_bins(low=[-1 + 1j, -0.07]), TypeError,
+     "low must hold real numbers"),
+    ("DiscretizeObservation complex edges", lambda t: ce.DiscretizeObservation(
+        gym.make("MountainCar-v0"), edges=[[0, 1 + 1j], [0, 1]]), TypeError,
+     "edges[0] must hold real numbers"),
+    ("DiscretizeObservation.index complex", lambda t: _mountain_car_bins().index(np.array([0.1 + 1j, 0.0])),
+     TypeError, "observations must hold real numbers"),
+    ("DiscretizeObservation.reward_fn complex",
+     lambda t: _mountain_car_bins().reward_fn(np.zeros((9, 3)) + 1j), TypeError,
+     "reward must hold real numbers"),
+    ("quantile_edges complex", lambda t: ce.quantile_edges(np.zeros((3, 1)) + 1j, 2), TypeError,
+     "observations must hold real numbers"),
+    # Truthy strings and truncated numbers.
+    ("Counts.table first_visit as text", lambda t: COUNTS.table(first_visit="yes"), TypeError,
+     "first_visit must be True or False, got 'yes'"),
+    ("collect_shards deterministic as text",
+     lambda t: cg.collect_shards(frozen_lake(), np.full((16, 4), 0.25), n_episodes=1, deterministic="no"),
+     TypeError, "deterministic must be True or False, got 'no'"),
+    ("collect_shards progress as text",
+     lambda t: cg.collect_shards(frozen_lake(), np.full((16, 4), 0.25), n_episodes=1, progress="yes"),
+     TypeError, "progress must be a bool or None, got 'yes'"),
+    ("evaluate_returns deterministic as text",
+     lambda t: cg.evaluate_returns(_fitted(), frozen_lake(), deterministic="no"), TypeError,
+     "deterministic must be True or False, got 'no'"),
+    ("evaluate_returns float seed", lambda t: cg.evaluate_returns(_fitted(), frozen_lake(), seed=1.5),
+     TypeError, "seed must be an integer, got 1.5"),
+    ("noisy fractional n_actions (would be truncated)",
+     lambda t: ce.noisy(ce.cartpole_controller, 2.7, 0.1, seed=0), TypeError,
+     "n_actions must be an integer, got 2.7"),
+    ("noisy controller not callable", lambda t: ce.noisy(3, 2, 0.1, seed=0), TypeError,
+     "controller must be a callable"),
+    ("control_variate_mean x_mean as text", lambda t: cg.control_variate_mean([1.0, 2.0], [1.0, 3.0], "2"),
+     TypeError, "x_mean must be a number, got '2'"),
+    ("control_variate_mean NaN x_mean", lambda t: cg.control_variate_mean([1.0, 2.0], [1.0, 3.0], np.nan),
+     ValueError, "x_mean must be finite, got nan"),
+    ("normalized_regret value as text", lambda t: cg.normalized_regret("1", 0.0, 2.0, 0.1), TypeError,
+     "value must be a number, got '1'"),
+    ("optimal_values tol = 0", lambda t: cg.optimal_values(MDP, np.zeros((1, 2, 2)), tol=0), ValueError,
+     "tol must be a finite number > 0, got 0"),
+    ("optimal_values max_iter = 0", lambda t: cg.optimal_values(MDP, np.zeros((1, 2, 2)), max_iter=0),
+     ValueError, "max_iter must be an integer >= 1, got 0"),
+    # Sweeps: a non-string key would become a string (1 and "1" would merge), out_dir named.
+    ("run_sweep job with an int key", lambda t: cg.run_sweep(_sweep_job, [{1: "a"}]), TypeError,
+     "jobs[0] must be JSON-able with str keys, got the key 1"),
+    ("run_sweep nested int key", lambda t: cg.run_sweep(_sweep_job, [{"x": [{2: 0}]}]), TypeError,
+     "got the key 2"),
+    ("run_sweep out_dir a number", lambda t: cg.run_sweep(_sweep_job, [{}], out_dir=3), TypeError,
+     "out_dir must be None or a folder path (str or os.PathLike), got 3"),
+    ("run_sweep out_dir a file", lambda t: cg.run_sweep(_sweep_job, [{}], out_dir=_not_a_dataset(t)),
+     ValueError, "out_dir must be a folder"),
+]
+
 def test_the_audit_covers_at_least_30_bad_inputs():
     assert len(CASES) >= 30
     assert len({case[0] for case in CASES}) == len(CASES)

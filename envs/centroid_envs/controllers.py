@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from centroid_gym._checks import check_int, describe
+
 __all__ = ["acrobot_controller", "cartpole_controller", "mountain_car_controller", "noisy"]
 
 #: Linear feedback gains on ``(x, x_dot, theta, theta_dot)``: push right when the pole
@@ -62,10 +64,15 @@ def noisy(controller: Any, n_actions: int, epsilon: float, *, seed: int) -> Any:
 
     The noise comes from ``numpy.random.default_rng(seed)`` (one draw per call).
     """
+    if not callable(controller):
+        msg = f"controller must be a callable controller(obs) -> action, got {describe(controller)}"
+        raise TypeError(msg)
+    if isinstance(epsilon, bool) or not isinstance(epsilon, int | float | np.integer | np.floating):
+        raise TypeError(f"epsilon must be a number in [0, 1], got {describe(epsilon)}")
     if not 0.0 <= float(epsilon) <= 1.0:
         raise ValueError(f"epsilon must be in [0, 1], got {epsilon!r}")
-    if int(n_actions) < 1:
-        raise ValueError(f"n_actions must be >= 1, got {n_actions!r}")
+    n_actions = check_int(n_actions, name="n_actions", minimum=1)  # 2.7 is not truncated to 2
+    seed = check_int(seed, name="seed", minimum=0)
     rng = np.random.default_rng(seed)
 
     def act(obs: Any) -> Any:

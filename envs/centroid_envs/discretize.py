@@ -18,13 +18,27 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from centroid_gym._checks import check_int, describe
+from centroid_gym._checks import check_int, check_real, describe
 
 __all__ = ["UNBOUNDED", "DiscretizeObservation", "quantile_edges", "uniform_edges"]
 
 #: A ``Box`` bound of at least this magnitude counts as unbounded: Gymnasium marks
 #: "no bound" with ``inf`` or with the largest float32 (CartPole's velocities).
 UNBOUNDED = 1e10
+
+
+def _floats(x: Any, *, name: str) -> np.ndarray:
+    """``x`` as a float64 array: real numbers only (a complex value would lose its
+    imaginary part, text like ``"1.0"`` would be parsed)."""
+    check_real(x, name=name)
+    try:
+        arr = np.asarray(x)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be an array of numbers, got {describe(x)}") from None
+    check_real(arr, name=name)
+    if arr.dtype.kind not in "biuf":
+        raise TypeError(f"{name} must be an array of numbers, got {describe(x)}")
+    return arr.astype(np.float64)
 
 
 def _check_bins(bins: Any, n_dims: int) -> np.ndarray:
@@ -55,8 +69,8 @@ def uniform_edges(low: Any, high: Any, bins: Any) -> list[np.ndarray]:
         ``d`` arrays of ``bins[i] + 1`` increasing edges, the first ``low[i]`` and the last
         ``high[i]``.
     """
-    lo = np.atleast_1d(np.asarray(low, dtype=np.float64))
-    hi = np.atleast_1d(np.asarray(high, dtype=np.float64))
+    lo = np.atleast_1d(_floats(low, name="low"))
+    hi = np.atleast_1d(_floats(high, name="high"))
     if lo.ndim != 1 or lo.shape != hi.shape:
         raise ValueError(f"low and high must be (d,) arrays of one shape, got {lo.shape} and {hi.shape}")
     bad = ~(np.isfinite(lo) & np.isfinite(hi) & (np.abs(lo) < UNBOUNDED) & (np.abs(hi) < UNBOUNDED))
@@ -88,7 +102,7 @@ def quantile_edges(observations: Any, bins: Any) -> list[np.ndarray]:
     Returns:
         ``d`` arrays of at least 2 increasing edges.
     """
-    obs = np.asarray(observations, dtype=np.float64)
+    obs = _floats(observations, name="observations")
     if obs.ndim != 2 or obs.shape[0] < 2:
         raise ValueError(f"observations must be a (T, d) array with T >= 2, got {describe(obs)}")
     if not np.all(np.isfinite(obs)):
@@ -179,7 +193,7 @@ class DiscretizeObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def _bound(given: Any, space_bound: np.ndarray, name: str, d: int) -> np.ndarray:
         bound = np.asarray(space_bound, dtype=np.float64).copy()
         if given is not None:
-            arr = np.asarray(given, dtype=np.float64)
+            arr = _floats(given, name=name)
             if arr.shape == ():
                 arr = np.full(d, float(arr))
             if arr.shape != (d,):
@@ -205,7 +219,7 @@ class DiscretizeObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
             )
         out = []
         for i, e in enumerate(edges):
-            arr = np.asarray(e, dtype=np.float64)
+            arr = _floats(e, name=f"edges[{i}]")
             if arr.ndim != 1 or arr.size < 2 or not np.all(np.isfinite(arr)) or np.any(np.diff(arr) <= 0):
                 raise ValueError(
                     f"edges[{i}] must hold at least 2 finite, strictly increasing values, got {describe(arr)}"
@@ -246,7 +260,7 @@ class DiscretizeObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
         Raises:
             ValueError: on a wrong shape or a NaN entry.
         """
-        obs = np.asarray(observations, dtype=np.float64)
+        obs = _floats(observations, name="observations")
         single = obs.ndim == 1
         batch = obs[None] if single else obs
         d = len(self._edges)
@@ -283,14 +297,23 @@ class DiscretizeObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
         each raw observation: the discretised centroid, for
         :class:`centroid_gym.learned.LearnedCentroidReward` or any agent that observes
         the raw ``Box``."""
-        table = np.array(reward, dtype=np.float64)
+        table = _floats(reward, name="reward")
         if table.ndim != 2 or table.shape[0] != self.n_states or not np.all(np.isfinite(table)):
             raise ValueError(f"reward must be a finite ({self.n_states}, A) array, got {describe(table)}")
         table.setflags(write=False)
+        n_actions = table.shape[1]
 
         def fn(obs: Any, action: Any) -> np.ndarray:
             states = np.atleast_1d(self.index(obs))
-            a = np.asarray(action, dtype=np.int64).reshape(states.shape)
+            a = np.asarray(action)
+            # Integers in range only: a cast would truncate 1.7, a negative index wrap around.
+            if a.dtype.kind not in "iu" or a.size != states.size:
+                raise TypeError(
+                    f"action must be {states.size} integer(s), one per observation, got {describe(action)}"
+                )
+            a = a.astype(np.int64).reshape(states.shape)
+            if a.min() < 0 or a.max() >= n_actions:
+                raise ValueError(f"action must lie in [0, {n_actions}), got {a.min()}..{a.max()}")
             return table[states, a]
 
         return fn
