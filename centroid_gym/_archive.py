@@ -157,6 +157,8 @@ class ArchiveReader:
             isinstance(max_bytes, bool) or not isinstance(max_bytes, int | np.integer) or max_bytes < 0
         ):
             raise ValueError(f"max_bytes must be a non-negative integer or None, got {max_bytes!r}")
+        if not isinstance(path, str | os.PathLike):
+            raise TypeError(f"path must be a str or os.PathLike, got {type(path).__name__} {path!r}")
         self.path = os.fspath(path)
         self.max_bytes = None if max_bytes is None else int(max_bytes)
         self._budget: float = math.inf if max_bytes is None else int(max_bytes)

@@ -155,7 +155,9 @@ def _count_table(x: Any, *, name: str) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class Counts:
-    """The counts of a set of demonstrations: all that the centroid estimators read.
+    """The counts of a set of demonstrations: all that the centroid estimators read
+    (``N(s, a)`` of Algorithms ``alg: opt``, ``alg: mce``, ``alg: birl``, over every visit
+    or, as in equation ``eq: def N sa``, over first visits).
 
     Make one with :meth:`from_demonstrations`; add shards with ``+`` (or
     :meth:`total`); pass it to :func:`~centroid_gym.estimate_centroid` instead of the

@@ -237,7 +237,8 @@ def optimal_values(
     tol: float = 1e-9,
     max_iter: int = 1_000_000,
 ) -> np.ndarray:
-    """``max_pi V^pi(mu0; r_i)`` for every reward ``r_i`` of ``rewards: (n, S, A)``, as ``(n,)``.
+    """``max_pi V^pi(mu0; r_i)`` for every reward ``r_i`` of ``rewards: (n, S, A)``, as ``(n,)``
+    (the inner maximum of eq. ``avg case``, over ``Pi_{c,k}`` with a constraint).
 
     Without a constraint, one value iteration over all draws at once (each sweep is one
     sparse product with an ``(S, n)`` block), stopped on MacQueen's bounds once every
@@ -328,7 +329,8 @@ def control_variate_mean(y: Any, x: Any, x_mean: float) -> Estimate:
 
 
 class PriorCriterion(NamedTuple):
-    """What scores a policy under the paper's prior in ``M'`` (see :func:`prior_criterion`)."""
+    """What scores a policy under the paper's prior in ``M'``: the terms of the objective of
+    eq. ``avg case`` (see :func:`prior_criterion`)."""
 
     mean_reward: np.ndarray
     """``(S, A)``, ``E[r]`` over the prior (exact)."""
@@ -369,7 +371,9 @@ def normalized_regret(
 def prior_criterion(
     mdp: TabularMDP, mean_reward: Any, draws: Any, *, cost: Any = None, budget: float | None = None
 ) -> PriorCriterion:
-    """The normalisation of the prior criterion in ``M'``: ``E[r]`` (give it exact, e.g.
+    """The normalisation of the prior criterion in ``M'`` (the objective of eq. ``avg case``,
+    its first term ``E_r[max_pi V^pi(r)]`` estimated, its second exact by
+    ``prop: avg case rewritten``): ``E[r]`` (give it exact, e.g.
     :func:`~centroid_gym.feasible.feasible_reward_mean`) and the expected optimal value
     estimated from ``draws: (n, S, A)`` of the same prior (``n >= 2``), planned in
     ``mdp`` under the constraint (:func:`optimal_values`). The estimate is

@@ -761,6 +761,10 @@ CASES += [
     ("optimal_values max_iter = 0", lambda t: cg.optimal_values(MDP, np.zeros((1, 2, 2)), max_iter=0),
      ValueError, "max_iter must be an integer >= 1, got 0"),
     # Sweeps: a non-string key would become a string (1 and "1" would merge), out_dir named.
+    ("Centroid.load of a number", lambda t: cg.Centroid.load(3), TypeError,
+     "path must be a str or os.PathLike, got int 3"),
+    ("Counts.load of a number", lambda t: cg.Counts.load(3), TypeError,
+     "path must be a str or os.PathLike, got int 3"),
     ("run_sweep job with an int key", lambda t: cg.run_sweep(_sweep_job, [{1: "a"}]), TypeError,
      "jobs[0] must be JSON-able with str keys, got the key 1"),
     ("run_sweep nested int key", lambda t: cg.run_sweep(_sweep_job, [{"x": [{2: 0}]}]), TypeError,
