@@ -28,6 +28,7 @@ import gymnasium as gym
 import numpy as np
 
 from centroid_gym._checks import check_bool, check_int, describe
+from centroid_gym._progress import show_progress
 from centroid_gym.counts import Counts
 from centroid_gym.data import Demonstrations, _check_json
 from centroid_gym.recording import collect, env_metadata
@@ -106,7 +107,7 @@ def collect_shards(
     episodes_per_shard: int = DEFAULT_EPISODES_PER_SHARD,
     counts: bool = False,
     max_retries: int = 2,
-    progress: bool = False,
+    progress: bool | None = None,
     state_fn: StateFn | None = None,
     n_states: int | None = None,
     deterministic: bool = True,
@@ -133,7 +134,8 @@ def collect_shards(
         counts: return :class:`~centroid_gym.Counts` (summed on the driver; workers
             send only ``(S, A)`` tables) instead of the episodes.
         max_retries: Ray only: how many times a shard whose worker died is run again.
-        progress: a tqdm progress bar over shards.
+        progress: a tqdm progress bar over shards (``None``: on a terminal only, off in
+            pipes and CI; see :func:`~centroid_gym.collect`).
         state_fn, n_states, deterministic: as for :func:`~centroid_gym.collect`.
         metadata: extra JSON-able metadata.
 
@@ -156,8 +158,7 @@ def collect_shards(
         horizon = check_int(horizon, name="horizon", minimum=1)
     if not isinstance(counts, bool):
         raise TypeError(f"counts must be a bool, got {describe(counts)}")
-    if progress is not None and not isinstance(progress, bool | np.bool_):  # None: off, as False
-        raise TypeError(f"progress must be a bool or None, got {describe(progress)}")
+    shown = show_progress(progress)  # the library's rule: None shows a bar on a terminal only
     deterministic = check_bool(deterministic, name="deterministic")
     if metadata is not None:
         if not isinstance(metadata, dict):
@@ -169,7 +170,7 @@ def collect_shards(
 
     from tqdm.auto import tqdm
 
-    bar = tqdm(total=len(plan), desc="collect", unit="shard", disable=not progress, leave=False)
+    bar = tqdm(total=len(plan), desc="collect", unit="shard", disable=not shown, leave=False)
     shards: list[Any] = [None] * len(plan)
     try:
         if backend == "serial":

@@ -739,7 +739,7 @@ CASES += [
      TypeError, "deterministic must be True or False, got 'no'"),
     ("collect_shards progress as text",
      lambda t: cg.collect_shards(frozen_lake(), np.full((16, 4), 0.25), n_episodes=1, progress="yes"),
-     TypeError, "progress must be a bool or None, got 'yes'"),
+     TypeError, "progress must be True, False or None (automatic), got 'yes'"),
     ("evaluate_returns deterministic as text",
      lambda t: cg.evaluate_returns(_fitted(), frozen_lake(), deterministic="no"), TypeError,
      "deterministic must be True or False, got 'no'"),

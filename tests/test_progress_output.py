@@ -121,3 +121,18 @@ def test_arrow_format_round_trips(minari_dir):
     np.testing.assert_array_equal(back.states, demos.states)
     np.testing.assert_array_equal(back.actions, demos.actions)
     np.testing.assert_array_equal(back.episode_starts, demos.episode_starts)
+
+
+def test_sharded_collect_follows_the_rule(monkeypatch):
+    # collect(workers=...) goes through collect_shards: progress=None shows the bar on a
+    # terminal (it used to be read as False there), and never in a pipe.
+    monkeypatch.delenv("CI", raising=False)
+    policy = np.full((16, 4), 0.25)
+    shown = {}
+    for tty in (True, False):
+        err = _Stream(tty)
+        monkeypatch.setattr("sys.stderr", err)
+        demos = cg.collect(gym.make("FrozenLake-v1"), policy, n_episodes=2, seed=0, workers=1)
+        shown[tty] = ("collect" in err.getvalue(), demos.states.tobytes())
+    assert shown[True][0] and not shown[False][0]
+    assert shown[True][1] == shown[False][1]  # the bar changes nothing collected
