@@ -62,7 +62,8 @@ def _collect_one(env_source: Any, policy: Any, n: int, shard_seed: int, options:
     """One shard (runs on the worker under Ray): the episodes, or their counts."""
     env = env_source if isinstance(env_source, gym.Env) else gym.make(env_source)
     try:
-        demos = collect(env, policy, n_episodes=n, seed=shard_seed, **options)
+        # One bar, over shards, on the driver: none per shard (progress=False used to show them).
+        demos = collect(env, policy, n_episodes=n, seed=shard_seed, progress=False, **options)
     finally:
         if env is not env_source:
             env.close()

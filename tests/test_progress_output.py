@@ -124,15 +124,18 @@ def test_arrow_format_round_trips(minari_dir):
 
 
 def test_sharded_collect_follows_the_rule(monkeypatch):
-    # collect(workers=...) goes through collect_shards: progress=None shows the bar on a
-    # terminal (it used to be read as False there), and never in a pipe.
+    # collect(workers=...) goes through collect_shards: one bar over shards, by the rule.
+    # progress=False used to still show each shard's own bar over its episodes.
     monkeypatch.delenv("CI", raising=False)
     policy = np.full((16, 4), 0.25)
-    shown = {}
-    for tty in (True, False):
+    seen = {}
+    for progress, tty in ((False, True), (None, True), (None, False), (True, False)):
         err = _Stream(tty)
         monkeypatch.setattr("sys.stderr", err)
-        demos = cg.collect(gym.make("FrozenLake-v1"), policy, n_episodes=2, seed=0, workers=1)
-        shown[tty] = ("collect" in err.getvalue(), demos.states.tobytes())
-    assert shown[True][0] and not shown[False][0]
-    assert shown[True][1] == shown[False][1]  # the bar changes nothing collected
+        demos = cg.collect(gym.make("FrozenLake-v1"), policy, n_episodes=2, seed=0, workers=1,
+                           progress=progress)
+        seen[progress, tty] = (err.getvalue(), demos.states.tobytes())
+    assert seen[False, True][0] == "" and seen[None, False][0] == ""
+    for shown in (seen[None, True][0], seen[True, False][0]):
+        assert "shard" in shown and "episode/s" not in shown  # the shards' bar alone
+    assert len({data for _, data in seen.values()}) == 1  # a bar changes nothing collected
