@@ -172,7 +172,9 @@ def collect_shards(
     from tqdm.auto import tqdm
 
     bar = tqdm(total=len(plan), desc="collect", unit="shard", disable=not shown, leave=False)
-    shards: list[Any] = [None] * len(plan)
+    # Counts are summed as the shards arrive: the driver holds one pair of (S, A) tables
+    # whatever the number of shards (a list of every shard's tables grew with n_episodes).
+    shards: Any = _CountSum() if counts else [None] * len(plan)
     try:
         if backend == "serial":
             for i, (n, s) in enumerate(plan):
@@ -186,23 +188,42 @@ def collect_shards(
     finally:
         bar.close()
 
-    info = dict(shards[0].metadata)
+    info = dict(shards.metadata_0 if counts else shards[0].metadata)
     info.update(env_metadata(env))  # the driver's view: the same whoever collected
     info.update({"seed": seed, "n_episodes": n_episodes, "n_shards": len(plan),
                  "episodes_per_shard": episodes_per_shard})
     if metadata is not None:
         info.update(metadata)
     if counts:
-        total = Counts.total([Counts(every_visit=c.every_visit, first_visit=c.first_visit,
-                                     n_episodes=c.n_episodes) for c in shards])
-        return Counts(every_visit=total.every_visit, first_visit=total.first_visit,
-                      n_episodes=total.n_episodes, metadata=info)
+        return Counts(every_visit=shards.every_visit, first_visit=shards.first_visit,
+                      n_episodes=shards.n_episodes, metadata=info)
     whole = Demonstrations.concat(shards)
     return Demonstrations(
         states=whole.states, actions=whole.actions, episode_starts=whole.episode_starts,
         n_states=whole.n_states, n_actions=whole.n_actions, metadata=info,
         final_states=whole.final_states, terminated=whole.terminated,
     )
+
+
+class _CountSum:
+    """The running sum of count shards, filled by ``sums[i] = counts`` like a list (in
+    any order: integer sums are exact), keeping shard 0's metadata."""
+
+    def __init__(self) -> None:
+        self.every_visit: np.ndarray | None = None
+        self.first_visit: np.ndarray | None = None
+        self.n_episodes = 0
+        self.metadata_0: dict = {}
+
+    def __setitem__(self, i: int, part: Counts) -> None:
+        if self.every_visit is None:
+            self.every_visit, self.first_visit = part.every_visit.copy(), part.first_visit.copy()
+        else:
+            self.every_visit += part.every_visit
+            self.first_visit += part.first_visit
+        self.n_episodes += part.n_episodes
+        if i == 0:
+            self.metadata_0 = part.metadata
 
 
 def _collect_ray(

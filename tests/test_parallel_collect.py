@@ -84,3 +84,34 @@ def test_cli_collect_with_workers_writes_the_sharded_dataset(tmp_path, capsys):
     np.testing.assert_array_equal(got.states, ref.states)
     np.testing.assert_array_equal(got.episode_starts, ref.episode_starts)
     assert got.metadata["n_shards"] == 2
+
+
+def test_count_shards_are_summed_as_they_arrive(monkeypatch):
+    # The driver keeps one pair of tables, not every shard's: at each shard, no earlier
+    # shard's Counts is still alive (they used to be kept in a list until the end).
+    import gc
+    import weakref
+
+    from centroid_gym import distributed
+
+    alive: list[int] = []
+    refs: list[weakref.ref] = []
+    inner = distributed._collect_one
+
+    def tracked(*args):
+        gc.collect()
+        alive.append(sum(r() is not None for r in refs))
+        out = inner(*args)
+        refs.append(weakref.ref(out))
+        return out
+
+    monkeypatch.setattr(distributed, "_collect_one", tracked)
+    env, pi = frozen_lake(), np.full((16, 4), 0.25)
+    counts = cg.collect_counts(env, pi, n_episodes=12, seed=2, episodes_per_shard=2)
+    assert len(alive) == 6 and max(alive) == 0
+    # ... and the sum is the counts of the whole sharded dataset, metadata included.
+    whole = cg.collect_shards(frozen_lake(), pi, n_episodes=12, seed=2, episodes_per_shard=2)
+    ref = cg.Counts.from_demonstrations(whole)
+    assert counts.n_episodes == 12 and counts.metadata == whole.metadata
+    assert np.array_equal(counts.every_visit, ref.every_visit)
+    assert np.array_equal(counts.first_visit, ref.first_visit)
