@@ -58,6 +58,7 @@ from typing import Any
 
 from centroid_gym._checks import check_choice, check_int, describe
 from centroid_gym._io import atomic_open
+from centroid_gym._progress import show_progress
 
 __all__ = ["BACKENDS", "JobResult", "add_sweep_arguments", "import_ray", "job_key", "ray_map", "run_sweep",
            "sweep_options"]
@@ -420,7 +421,7 @@ def run_sweep(
     from tqdm.auto import tqdm
 
     bar = tqdm(total=len(canon), initial=len(canon) - len(todo), desc="sweep", unit="job",
-               disable=None if progress is None else not progress, leave=False)
+               disable=not show_progress(progress), leave=False)  # the library's rule: CI is quiet
     failures = 0
 
     def done(j: int, record: dict) -> None:

@@ -139,3 +139,20 @@ def test_sharded_collect_follows_the_rule(monkeypatch):
     for shown in (seen[None, True][0], seen[True, False][0]):
         assert "shard" in shown and "episode/s" not in shown  # the shards' bar alone
     assert len({data for _, data in seen.values()}) == 1  # a bar changes nothing collected
+
+
+def test_run_sweep_follows_the_rule(monkeypatch):
+    # progress=None: a bar on a terminal, none under CI even on a terminal (tqdm's own
+    # disable=None, used before, looked at the terminal only).
+    from _sweep_jobs import square
+
+    jobs = [{"x": 2}]
+    for ci, shown in ((None, True), ("true", False)):
+        if ci is None:
+            monkeypatch.delenv("CI", raising=False)
+        else:
+            monkeypatch.setenv("CI", ci)
+        err = _Stream(True)
+        monkeypatch.setattr("sys.stderr", err)
+        assert cg.run_sweep(square, jobs)[0].ok
+        assert ("sweep" in err.getvalue()) is shown
