@@ -18,7 +18,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from centroid_gym._checks import check_int, check_real, describe
+from centroid_gym._checks import check_action, check_int, check_real, describe
 
 __all__ = ["UNBOUNDED", "DiscretizeObservation", "quantile_edges", "uniform_edges"]
 
@@ -328,7 +328,8 @@ class DiscretizeObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def step(self, action: Any) -> tuple[int, SupportsFloat, bool, bool, dict[str, Any]]:
         """Step and return the state of the observation (the terminal state when the step
         terminates and ``terminal_state`` is set)."""
-        obs, reward, terminated, truncated, info = self.env.step(action)
+        # Integers only, as in every wrapper: step(1.7) or step(True) would run action 1.
+        obs, reward, terminated, truncated, info = self.env.step(check_action(action))
         info["raw_observation"] = obs
         if terminated and self._terminal:
             if np.isnan(np.asarray(obs, dtype=np.float64)).any():
