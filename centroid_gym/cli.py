@@ -55,6 +55,8 @@ BENCHMARKS = (
     "classic-control",
     "bench-distributed",
 )
+#: The benchmarks on the sweep runner: the ones that take ``--backend/--address/--workers``.
+SWEEP_BENCHMARKS = ("transfer", "sample-complexity", "sb3-transfer", "bench-distributed")
 
 
 class CLIError(Exception):
@@ -518,6 +520,12 @@ def _writable_folder(folder: Path) -> None:
 
 
 def _bench(args: argparse.Namespace) -> int:
+    given = [f"--{flag}" for flag in ("backend", "address", "workers") if getattr(args, flag) is not None]
+    if given and args.name not in SWEEP_BENCHMARKS:  # the script would refuse them after starting
+        raise CLIError(
+            f"{' and '.join(given)} is for the benchmarks on the sweep runner "
+            f"({', '.join(SWEEP_BENCHMARKS)}), got {args.name!r}"
+        )
     folder = _benchmarks_dir()
     script = folder / f"{args.name.replace('-', '_')}.py"
     if not script.is_file():

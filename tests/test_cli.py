@@ -174,6 +174,10 @@ CLI_DEFECTS = [
      "source and target have different state or action spaces: FrozenLake-v1 has 16 states"),
     ("bench into a folder that cannot exist", lambda t: ["bench", "sample-complexity", "--quick", "--out",
                                                          _a_file(t)], 2, "is not a writable folder"),
+    ("sweep options for a benchmark not on the sweep runner",
+     lambda t: ["bench", "speed", "--workers", "2", "--out", str(t)], 2,
+     "--workers is for the benchmarks on the sweep runner (transfer, sample-complexity, sb3-transfer, "
+     "bench-distributed), got 'speed'"),
     ("dataset with absurd sizes", lambda t: ["estimate", _absurd_dataset(t), "--model", "opt", "--out",
                                              str(t / "c.npz")], 2, "count table"),
     ("MiniGrid without --minigrid", lambda t: ["collect", "MiniGrid-Empty-5x5-v0", "--out", str(t / "d.npz")],
