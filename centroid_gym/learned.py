@@ -70,7 +70,7 @@ class ObservationDataset:
     """Number of actions ``A``."""
 
     def __post_init__(self) -> None:
-        obs = np.array(self.observations, dtype=np.float64)
+        obs = _as_obs_array(self.observations, "observations").copy()
         if obs.ndim != 2 or not np.all(np.isfinite(obs)):
             raise ValueError(f"observations must be a finite (T, d) array, got {describe(obs)}")
         actions = _as_index_array(self.actions, name="actions")
@@ -86,7 +86,14 @@ class ObservationDataset:
         if starts.size < 1 or starts[0] != 0 or starts[-1] != T or np.any(np.diff(starts) < 0):
             raise ValueError(f"episode_starts must run non-decreasing from 0 to {T}, got {describe(starts)}")
         E = starts.size - 1
-        final = np.array(self.final_observations, dtype=np.float64).reshape(E, d)
+        final = _as_obs_array(self.final_observations, "final_observations").copy()
+        if final.size == 0 and E == 0:
+            final = final.reshape(0, d)
+        if final.shape != (E, d) or not np.all(np.isfinite(final)):  # no reshape: (d, E) is not (E, d)
+            raise ValueError(
+                f"final_observations must be a finite ({E}, {d}) array (one row per episode), got "
+                f"{describe(final)}"
+            )
         terminated = np.asarray(self.terminated)
         if terminated.shape != (E,) or terminated.dtype != np.bool_:
             raise ValueError(f"terminated must be a bool array of shape ({E},), got {describe(terminated)}")
@@ -178,7 +185,10 @@ def collect_observations(
         obs, _ = env.reset(seed=seed if episode == 0 else None)
         total, t, terminated = 0.0, 0, False
         while horizon is None or t < horizon:
-            action = int(np.asarray(policy(obs)).reshape(()))
+            raw = np.asarray(policy(obs))
+            if raw.size != 1 or raw.dtype.kind not in "iu":  # 1.7 would be action 1, True action 1
+                raise TypeError(f"policy must return one integer action, got {describe(raw)}")
+            action = int(raw.reshape(()))
             if not a0 <= action < a0 + A:
                 raise ValueError(f"policy returned the action {action}, outside [{a0}, {a0 + A})")
             obs_list.append(np.asarray(obs, dtype=np.float64).ravel())
@@ -205,20 +215,20 @@ def collect_observations(
 
 
 # -- the learned centroid ----------------------------------------------------------------
-def _as_obs_array(obs: Any) -> np.ndarray:
+def _as_obs_array(obs: Any, name: str = "obs") -> np.ndarray:
     """``obs`` as a float64 array; complex values and non-numbers are refused (a cast
     would drop the imaginary part, or fail with numpy's message)."""
-    check_real(obs, name="obs")
+    check_real(obs, name=name)
     try:
         arr = np.asarray(obs)
-        check_real(arr, name="obs")  # a list of complex numbers
+        check_real(arr, name=name)  # a list of complex numbers
         if arr.dtype.kind not in "biuf":  # text, objects: numpy would parse "1.0" as 1.0
-            raise TypeError(f"obs must be an array of numbers, got {describe(obs)}")
+            raise TypeError(f"{name} must be an array of numbers, got {describe(obs)}")
         return arr.astype(np.float64, copy=False)
     except (TypeError, ValueError) as exc:
-        if str(exc).startswith("obs must"):
+        if str(exc).startswith(f"{name} must"):
             raise
-        raise TypeError(f"obs must be an array of numbers, got {describe(obs)}") from None
+        raise TypeError(f"{name} must be an array of numbers, got {describe(obs)}") from None
 
 
 class LearnedCentroid:
