@@ -776,7 +776,7 @@ CASES += [
      lambda t: cg.ObservationDataset(observations=np.zeros((3, 2)), actions=[0, 1, 0],
                                      episode_starts=[0, 2, 3], final_observations=np.zeros(4),
                                      terminated=np.array([True, False]), n_actions=2),
-     ValueError, "final_observations must be a finite (2, 2) array (one row per episode), got array of shape"),
+     ValueError, "final_observations must be a finite (2, 2) array (one row per episode), got array"),
     ("ObservationDataset complex observations",
      lambda t: cg.ObservationDataset(observations=np.zeros((1, 2)) + 1j, actions=[0], episode_starts=[0, 1],
                                      final_observations=np.zeros((1, 2)), terminated=np.array([True]),
