@@ -403,8 +403,8 @@ def exact_centroid(
     Raises:
         ValueError, TypeError: on an unknown model, ``pi_min`` outside ``(0, 1]``, a policy
             of the wrong shape or not a distribution, a ``support`` that is not a bool
-            array of shape ``(S,)``, or (OPT) a policy that is not deterministic on the
-            support (naming the first such state).
+            array of shape ``(S,)`` or holds no non-terminal state, or (OPT) a policy that
+            is not deterministic on the support (naming the first such state).
     """
     check_mdp(mdp)
     model = check_choice(model, MODELS, name="model")
@@ -413,6 +413,11 @@ def exact_centroid(
     pi = check_policy(expert_policy, S, A, name="expert_policy")
     sup = _reachable_support(mdp, pi) if support is None else _check_support(support, S)
     sup &= ~mdp.terminal
+    if support is not None and not sup.any():  # the policy would be ignored everywhere
+        raise ValueError(
+            "support must hold at least one non-terminal state (where the expert is defined), got "
+            f"{int(np.count_nonzero(support))} state(s), all terminal or none"
+        )
     if model == "opt":
         _check_deterministic(pi, sup, name="expert_policy", label="thr: centroid OPT")
         onehot = np.zeros((S, A))
