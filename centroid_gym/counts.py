@@ -36,7 +36,7 @@ from centroid_gym._archive import (
     smallest_unsigned,
     write_archive,
 )
-from centroid_gym._checks import check_int, describe
+from centroid_gym._checks import check_bool, check_int, describe
 from centroid_gym.data import Demonstrations, _check_json, _copy_json
 
 __all__ = ["Counts"]
@@ -155,7 +155,9 @@ def _count_table(x: Any, *, name: str) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class Counts:
-    """The counts of a set of demonstrations: all that the centroid estimators read.
+    """The counts of a set of demonstrations: all that the centroid estimators read
+    (``N(s, a)`` of Algorithms ``alg: opt``, ``alg: mce``, ``alg: birl``, over every visit
+    or, as in equation ``eq: def N sa``, over first visits).
 
     Make one with :meth:`from_demonstrations`; add shards with ``+`` (or
     :meth:`total`); pass it to :func:`~centroid_gym.estimate_centroid` instead of the
@@ -282,7 +284,7 @@ class Counts:
 
     def table(self, *, first_visit: bool = False) -> np.ndarray:
         """``(S, A)`` int64: :attr:`first_visit` if ``first_visit`` else :attr:`every_visit`."""
-        return self.first_visit if first_visit else self.every_visit
+        return self.first_visit if check_bool(first_visit, name="first_visit") else self.every_visit
 
     def __eq__(self, other: object) -> bool:
         """Exact equality of both tables, ``n_episodes`` and the metadata."""

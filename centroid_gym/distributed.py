@@ -27,7 +27,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from centroid_gym._checks import check_int, describe
+from centroid_gym._checks import check_bool, check_int, describe
+from centroid_gym._progress import show_progress
 from centroid_gym.counts import Counts
 from centroid_gym.data import Demonstrations, _check_json
 from centroid_gym.recording import collect, env_metadata
@@ -61,7 +62,8 @@ def _collect_one(env_source: Any, policy: Any, n: int, shard_seed: int, options:
     """One shard (runs on the worker under Ray): the episodes, or their counts."""
     env = env_source if isinstance(env_source, gym.Env) else gym.make(env_source)
     try:
-        demos = collect(env, policy, n_episodes=n, seed=shard_seed, **options)
+        # One bar, over shards, on the driver: none per shard (progress=False used to show them).
+        demos = collect(env, policy, n_episodes=n, seed=shard_seed, progress=False, **options)
     finally:
         if env is not env_source:
             env.close()
@@ -106,7 +108,7 @@ def collect_shards(
     episodes_per_shard: int = DEFAULT_EPISODES_PER_SHARD,
     counts: bool = False,
     max_retries: int = 2,
-    progress: bool = False,
+    progress: bool | None = None,
     state_fn: StateFn | None = None,
     n_states: int | None = None,
     deterministic: bool = True,
@@ -133,7 +135,8 @@ def collect_shards(
         counts: return :class:`~centroid_gym.Counts` (summed on the driver; workers
             send only ``(S, A)`` tables) instead of the episodes.
         max_retries: Ray only: how many times a shard whose worker died is run again.
-        progress: a tqdm progress bar over shards.
+        progress: a tqdm progress bar over shards (``None``: on a terminal only, off in
+            pipes and CI; see :func:`~centroid_gym.collect`).
         state_fn, n_states, deterministic: as for :func:`~centroid_gym.collect`.
         metadata: extra JSON-able metadata.
 
@@ -156,6 +159,8 @@ def collect_shards(
         horizon = check_int(horizon, name="horizon", minimum=1)
     if not isinstance(counts, bool):
         raise TypeError(f"counts must be a bool, got {describe(counts)}")
+    shown = show_progress(progress)  # the library's rule: None shows a bar on a terminal only
+    deterministic = check_bool(deterministic, name="deterministic")
     if metadata is not None:
         if not isinstance(metadata, dict):
             raise TypeError(f"metadata must be a dict, got {describe(metadata)}")
@@ -166,8 +171,10 @@ def collect_shards(
 
     from tqdm.auto import tqdm
 
-    bar = tqdm(total=len(plan), desc="collect", unit="shard", disable=not progress, leave=False)
-    shards: list[Any] = [None] * len(plan)
+    bar = tqdm(total=len(plan), desc="collect", unit="shard", disable=not shown, leave=False)
+    # Counts are summed as the shards arrive: the driver holds one pair of (S, A) tables
+    # whatever the number of shards (a list of every shard's tables grew with n_episodes).
+    shards: Any = _CountSum() if counts else [None] * len(plan)
     try:
         if backend == "serial":
             for i, (n, s) in enumerate(plan):
@@ -181,23 +188,42 @@ def collect_shards(
     finally:
         bar.close()
 
-    info = dict(shards[0].metadata)
+    info = dict(shards.metadata_0 if counts else shards[0].metadata)
     info.update(env_metadata(env))  # the driver's view: the same whoever collected
     info.update({"seed": seed, "n_episodes": n_episodes, "n_shards": len(plan),
                  "episodes_per_shard": episodes_per_shard})
     if metadata is not None:
         info.update(metadata)
     if counts:
-        total = Counts.total([Counts(every_visit=c.every_visit, first_visit=c.first_visit,
-                                     n_episodes=c.n_episodes) for c in shards])
-        return Counts(every_visit=total.every_visit, first_visit=total.first_visit,
-                      n_episodes=total.n_episodes, metadata=info)
+        return Counts(every_visit=shards.every_visit, first_visit=shards.first_visit,
+                      n_episodes=shards.n_episodes, metadata=info)
     whole = Demonstrations.concat(shards)
     return Demonstrations(
         states=whole.states, actions=whole.actions, episode_starts=whole.episode_starts,
         n_states=whole.n_states, n_actions=whole.n_actions, metadata=info,
         final_states=whole.final_states, terminated=whole.terminated,
     )
+
+
+class _CountSum:
+    """The running sum of count shards, filled by ``sums[i] = counts`` like a list (in
+    any order: integer sums are exact), keeping shard 0's metadata."""
+
+    def __init__(self) -> None:
+        self.every_visit: np.ndarray | None = None
+        self.first_visit: np.ndarray | None = None
+        self.n_episodes = 0
+        self.metadata_0: dict = {}
+
+    def __setitem__(self, i: int, part: Counts) -> None:
+        if self.every_visit is None:
+            self.every_visit, self.first_visit = part.every_visit.copy(), part.first_visit.copy()
+        else:
+            self.every_visit += part.every_visit
+            self.first_visit += part.first_visit
+        self.n_episodes += part.n_episodes
+        if i == 0:
+            self.metadata_0 = part.metadata
 
 
 def _collect_ray(

@@ -121,3 +121,38 @@ def test_arrow_format_round_trips(minari_dir):
     np.testing.assert_array_equal(back.states, demos.states)
     np.testing.assert_array_equal(back.actions, demos.actions)
     np.testing.assert_array_equal(back.episode_starts, demos.episode_starts)
+
+
+def test_sharded_collect_follows_the_rule(monkeypatch):
+    # collect(workers=...) goes through collect_shards: one bar over shards, by the rule.
+    # progress=False used to still show each shard's own bar over its episodes.
+    monkeypatch.delenv("CI", raising=False)
+    policy = np.full((16, 4), 0.25)
+    seen = {}
+    for progress, tty in ((False, True), (None, True), (None, False), (True, False)):
+        err = _Stream(tty)
+        monkeypatch.setattr("sys.stderr", err)
+        demos = cg.collect(gym.make("FrozenLake-v1"), policy, n_episodes=2, seed=0, workers=1,
+                           progress=progress)
+        seen[progress, tty] = (err.getvalue(), demos.states.tobytes())
+    assert seen[False, True][0] == "" and seen[None, False][0] == ""
+    for shown in (seen[None, True][0], seen[True, False][0]):
+        assert "shard" in shown and "episode/s" not in shown  # the shards' bar alone
+    assert len({data for _, data in seen.values()}) == 1  # a bar changes nothing collected
+
+
+def test_run_sweep_follows_the_rule(monkeypatch):
+    # progress=None: a bar on a terminal, none under CI even on a terminal (tqdm's own
+    # disable=None, used before, looked at the terminal only).
+    from _sweep_jobs import square
+
+    jobs = [{"x": 2}]
+    for ci, shown in ((None, True), ("true", False)):
+        if ci is None:
+            monkeypatch.delenv("CI", raising=False)
+        else:
+            monkeypatch.setenv("CI", ci)
+        err = _Stream(True)
+        monkeypatch.setattr("sys.stderr", err)
+        assert cg.run_sweep(square, jobs)[0].ok
+        assert ("sweep" in err.getvalue()) is shown
