@@ -122,8 +122,7 @@ def test_optimal_from_every_state_by_brute_force(seed):
     best = brute_force_safe_values(mdp, reward, cost)
     safe, _ = _safe_states(mdp, cost == 0)
     np.testing.assert_array_equal(safe, np.isfinite(best))  # the fixed point is the right set
-    if not safe[0]:
-        pytest.skip("start cannot avoid cost for this seed")
+    assert safe[0]  # the seeds are chosen so that the start can avoid cost
     pi = cg.plan(mdp, reward, cost=cost, budget=0)
     V = cg.policy_evaluation(mdp, pi, cost)
     np.testing.assert_array_equal(V[safe], 0.0)  # no cost from any safe state
