@@ -286,17 +286,18 @@ def main(argv: list[str] | None = None) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
-    labels = ["sample-complexity\nsweep", "synthetic\nCPU-bound sweep"]
-    x = np.arange(2)
-    axes[0].bar(x - 0.27, [s_serial, s_spin], 0.27, label="serial")
-    axes[0].bar(x, [s_ray, s_spin_ray], 0.27, label=f"Ray, {workers} workers, 1 job a task")
-    axes[0].bar([0.27], [s_bat], 0.27, label=f"Ray, {workers} workers, {BATCH} jobs a task")
-    for xi, a, b in ((0, s_serial, s_ray), (0.27, s_serial, s_bat), (1, s_spin, s_spin_ray)):
-        axes[0].text(xi, b, f"{a / b:.2f}x", ha="center", va="bottom")
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2), width_ratios=(3, 2))
+    labels = ["transfer --quick\nsweep", "sample-complexity\nsweep", "synthetic\nCPU-bound sweep"]
+    x = np.arange(3)
+    axes[0].bar(x - 0.27, [s_tr, s_serial, s_spin], 0.27, label="serial")
+    axes[0].bar(x, [s_tr_ray, s_ray, s_spin_ray], 0.27, label=f"Ray, {workers} workers, 1 job a task")
+    axes[0].bar([1.27], [s_bat], 0.27, label=f"Ray, {workers} workers, {BATCH} jobs a task")
+    bars = ((0, s_tr, s_tr_ray), (1, s_serial, s_ray), (1.27, s_serial, s_bat), (2, s_spin, s_spin_ray))
+    for xi, a, b in bars:
+        axes[0].text(xi, b, f"{a / b:.2f}x", ha="center", va="bottom", fontsize=8)
     axes[0].set(xticks=x, xticklabels=labels, ylabel="wall time (s, median)",
-                title=f"Sweeps: serial vs Ray ({repeats} runs each)")
-    axes[0].legend()
+                title=f"Sweeps: serial vs Ray ({repeats} runs each; speed-up above the bars)")
+    axes[0].legend(loc="upper center", bbox_to_anchor=(0.5, -0.22), ncols=3, fontsize=8, frameon=False)
     axes[1].bar([f"{w} worker{'s' if w > 1 else ''}" for w in rates], [r / 1e3 for r in rates.values()],
                 color="tab:green")
     axes[1].set(ylabel="thousand steps / s",
