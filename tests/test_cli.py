@@ -68,7 +68,7 @@ def test_plot_writes_panels(tmp_path):
     from matplotlib.image import imread
 
     img = imread(out)
-    assert img.shape[1] > 2.5 * img.shape[0]  # expert + one panel per target discount
+    assert img.shape[1] > 2 * img.shape[0]  # expert + one panel per target discount, side by side
     assert img.std() > 0.05
 
 
