@@ -42,24 +42,17 @@ from centroid_gym.centroids import _reachable_support
 from centroid_gym.lp import constrained_plan
 from centroid_gym.planning import _safe_states, support
 from centroid_gym.plotting import PolicyPanel, plot_policy_panels
+from centroid_gym.scenarios import SCENARIOS, make_env
 
-#: The authors' action order: right, left, up, down, stay, as (d_row, d_col).
-AUTHORS_DIRECTIONS = ((0, 1), (0, -1), (-1, 0), (1, 0), (0, 0))
+#: The authors' setup as the transfer benchmark registers it (target: the forbidden column).
+AUTHORS = SCENARIOS["authors-birl"]
 SEED = 0
 
 
 def authors_grid() -> tuple[cg.TabularMDP, np.ndarray, np.ndarray]:
-    n = 10
-    S = n * n
-    r, c = np.divmod(np.arange(S), n)
-    P = np.zeros((S, 5, S))
-    for a, (dr, dc) in enumerate(AUTHORS_DIRECTIONS):
-        P[np.arange(S), a, np.clip(r + dr, 0, n - 1) * n + np.clip(c + dc, 0, n - 1)] = 1.0
-    reward = np.zeros((S, 5))
-    reward[3 * n + 6] = 1.0
-    cost = np.zeros((S, 5))
-    cost[np.arange(6) * n + 5] = 1.0
-    return cg.TabularMDP(P, np.eye(S)[4 * n + 3], 0.8), reward, cost
+    """The authors' 10x10 grid M' with its forbidden column: ``(mdp, reward, cost)``."""
+    model = cg.TabularMDP.from_env(make_env(AUTHORS.target), gamma=AUTHORS.gamma)
+    return model.mdp, model.reward, model.cost
 
 
 def random_mdp(S: int, rng: np.random.Generator, *, A: int = 5, k: int = 4, gamma: float = 0.95):
@@ -187,7 +180,7 @@ def main() -> None:
                     start=mdp.initial, forbidden=forbidden, goal=goal_mask,
                     flag="optimal from the start only"),
     ]
-    plot_policy_panels(panels, shape=(10, 10), directions=AUTHORS_DIRECTIONS, path=png,
+    plot_policy_panels(panels, shape=(10, 10), directions=AUTHORS.directions, path=png,
                        suptitle="the authors' grid, forbidden cells as a hard constraint")
 
     prose = (
