@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 PYTEST_ARGS ?=
 
-.PHONY: venv demo test docs lint bench clean
+.PHONY: venv demo test docs lint bench peers clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -37,6 +37,11 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[dev,bench]'
 	$(BIN)/python benchmarks/speed.py
+
+# imitation's MCE IRL and AIRL beside the centroid (optional, never part of `make test`): builds
+# .venv-peers/ (torch==2.13.0, then imitation==1.0.1; several minutes) when it is missing.
+peers: $(STAMP)
+	$(BIN)/python benchmarks/peers/run.py
 
 clean:
 	rm -rf $(VENV) demo-output .pytest_cache site
