@@ -108,7 +108,14 @@ def test_a_returned_reward_is_scored_as_the_benchmark_scores_a_plan(tmp_path):
     out = tmp_path / "job.npz"
     np.savez(out, reward=reward)
     pair = run.Pair("chain", 0, cg.TabularModel(mdp, true, np.zeros((4, 3))), oracle, tmp_path / "p.npz", [])
-    record = {"out": str(out), "method": "imitation-mce", "pair": "chain", "seed": 0, "seconds": 1.5, "iterations": 7}
+    record = {
+        "out": str(out),
+        "method": "imitation-mce",
+        "pair": "chain",
+        "seed": 0,
+        "seconds": 1.5,
+        "iterations": 7,
+    }
     (row,) = run.score_peer(pair, record)
     # Directly: plan the broadcast reward with state 3 absorbing, score in the true target.
     absorbing = cg.TabularMDP(mdp.dense_transitions(), mdp.initial, mdp.gamma)

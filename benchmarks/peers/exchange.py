@@ -163,7 +163,8 @@ def score_policy(
     pi = np.asarray(policy, dtype=np.float64)
     if pi.shape != (target.n_states, target.n_actions) or np.any(pi < 0) or not np.all(np.isfinite(pi)):
         raise ValueError(
-            f"policy must be a nonnegative ({target.n_states}, {target.n_actions}) array, got shape {pi.shape}"
+            f"policy must be a nonnegative ({target.n_states}, {target.n_actions}) array, "
+            f"got shape {pi.shape}"
         )
     pi = pi / pi.sum(axis=1, keepdims=True)
     return normalized_suboptimality(target, pi, true_reward, oracle_policy=oracle)

@@ -118,7 +118,12 @@ def run_mce(job: dict[str, Any], problem: dict[str, Any]) -> dict[str, Any]:
     env = make_env(problem)
     t0 = time.perf_counter()
     net = BasicRewardNet(
-        env.observation_space, env.action_space, hid_sizes=[], use_action=False, use_next_state=False, use_done=False
+        env.observation_space,
+        env.action_space,
+        hid_sizes=[],
+        use_action=False,
+        use_next_state=False,
+        use_done=False,
     )
     cls = _discounted_mce_class() if job["patched"] else mce_irl.MCEIRL
     algo = cls(
@@ -191,9 +196,12 @@ def run_airl(job: dict[str, Any], problem: dict[str, Any]) -> dict[str, Any]:
     """imitation's AIRL with SB3 PPO, a state-only shaped reward net, a fixed budget of
     environment steps. Returns the base reward ``g(s)`` on every state and PPO's action
     probabilities on every state."""
+    import tempfile
+
     import torch as th
     from imitation.algorithms.adversarial.airl import AIRL
     from imitation.rewards.reward_nets import BasicShapedRewardNet
+    from imitation.util.logger import configure
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -203,6 +211,7 @@ def run_airl(job: dict[str, Any], problem: dict[str, Any]) -> dict[str, Any]:
     venv = DummyVecEnv([lambda: make_env(problem) for _ in range(job["n_envs"])])
     venv.seed(seed)
     trajs = _trajectories(problem)
+    logs = tempfile.mkdtemp(prefix="airl-")
     t0 = time.perf_counter()
     learner = PPO(
         "MlpPolicy",
@@ -216,7 +225,11 @@ def run_airl(job: dict[str, Any], problem: dict[str, Any]) -> dict[str, Any]:
         verbose=0,
     )
     net = BasicShapedRewardNet(
-        venv.observation_space, venv.action_space, use_action=False, use_next_state=False, discount_factor=gamma
+        venv.observation_space,
+        venv.action_space,
+        use_action=False,
+        use_next_state=False,
+        discount_factor=gamma,
     )
     trainer = AIRL(
         demonstrations=trajs,
@@ -227,10 +240,12 @@ def run_airl(job: dict[str, Any], problem: dict[str, Any]) -> dict[str, Any]:
         gen_algo=learner,
         reward_net=net,
         allow_variable_horizon=False,
+        log_dir=logs,
+        custom_logger=configure(folder=logs, format_strs=[]),  # no tables on stdout
     )
     trainer.train(job["total_timesteps"])
     seconds = time.perf_counter() - t0
-    S, A = problem["P"].shape[:2]
+    S = problem["P"].shape[0]
     obs = np.eye(S, dtype=np.float32)
     base = trainer.reward_test  # AIRL's unshaped reward g(s)
     reward = base.predict(obs, np.zeros(S, dtype=np.int64), obs, np.zeros(S, dtype=bool)).astype(np.float64)
@@ -244,7 +259,9 @@ def run_airl(job: dict[str, Any], problem: dict[str, Any]) -> dict[str, Any]:
 def versions() -> dict[str, str]:
     import importlib.metadata as m
 
-    return {n: m.version(n) for n in ("imitation", "seals", "stable-baselines3", "gymnasium", "torch", "numpy")}
+    return {
+        n: m.version(n) for n in ("imitation", "seals", "stable-baselines3", "gymnasium", "torch", "numpy")
+    }
 
 
 def main(argv: list[str]) -> int:

@@ -71,7 +71,9 @@ STAMP = ".peers-installed"
 GRID5 = Scenario(
     name="grid5-slip",
     title="5x5 grid: deterministic to slip 0.2 (MCE expert, lambda 0.5)",
-    source=EnvConfig("centroid_gym/GridWorld-v0", MappingProxyType({"size": 5, "start": (0, 0), "reward": [(4, 4)]})),
+    source=EnvConfig(
+        "centroid_gym/GridWorld-v0", MappingProxyType({"size": 5, "start": (0, 0), "reward": [(4, 4)]})
+    ),
     target=EnvConfig(
         "centroid_gym/GridWorld-v0",
         MappingProxyType({"size": 5, "start": (0, 0), "reward": [(4, 4)], "slip": 0.2}),
@@ -97,7 +99,8 @@ AS_SHIPPED = "start-shift-mce"
 #: imitation's MCE IRL: Adam at this learning rate (its default 0.01 crawls), stopped by
 #: its own rule: L-inf occupancy gap <= linf_eps or gradient L2 norm <= grad_l2_eps
 #: (both its defaults), or max_iter steps.
-MCE = {"lr": 0.5, "linf_eps": 1e-3, "grad_l2_eps": 1e-4, "max_iter": 10_000}
+MCE = {"lr": 0.5, "linf_eps": 1e-3, "grad_l2_eps": 1e-4, "max_iter": 1_000}
+QUICK_MCE = MCE | {"max_iter": 100}
 #: imitation's AIRL: environment steps of PPO per run, and the rest of its settings.
 AIRL = {
     "total_timesteps": 30_000,
@@ -120,7 +123,9 @@ METHODS = {
     "centroid": "the scenario's centroid (`estimate_centroid` + `plan`, as the transfer benchmark)",
     "maxent-sa": "the library's MaxEnt IRL, state-action reward (alpha by held-out likelihood)",
     "maxent-s": "the library's MaxEnt IRL, state-only reward (alpha by held-out likelihood)",
-    "imitation-mce": "imitation's `MCEIRL`, the discount passed through (a one-line subclass), state-only reward",
+    "imitation-mce": (
+        "imitation's `MCEIRL`, the discount passed through (a subclass changing one line), state-only reward"
+    ),
     "imitation-mce-as-shipped": "imitation's `MCEIRL` as shipped (its training step plans undiscounted)",
     "imitation-airl-reward": "imitation's AIRL: its state-only reward `g(s)` planned in M'",
     "imitation-airl-policy": "imitation's AIRL: its PPO policy's action table replayed in M'",
@@ -230,7 +235,9 @@ def library_maxent(source: Any, demos: Any, *, features: str, seed: int) -> dict
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
-        sel = baselines.select_alpha(source, demos, alphas=ALPHAS, n_folds=N_FOLDS, features=features, seed=seed)
+        sel = baselines.select_alpha(
+            source, demos, alphas=ALPHAS, n_folds=N_FOLDS, features=features, seed=seed
+        )
         t1 = time.perf_counter()
         res = baselines.maxent_irl(source, demos, features=features, alpha=sel.alpha)
     t2 = time.perf_counter()
@@ -279,22 +286,38 @@ def prepare(name: str, sc: Scenario, seed: int, folder: Path) -> Pair:
         plan_seconds = time.perf_counter() - t0  # planning and scoring, an upper bound on the plan
         extra = {k: v for k, v in m.items() if k not in ("reward", "seconds")}
         rows.append(
-            {"pair": name, "seed": seed, "method": method, "score": float(score), "seconds": m["seconds"], **extra}
+            {
+                "pair": name,
+                "seed": seed,
+                "method": method,
+                "score": float(score),
+                "seconds": m["seconds"],
+                **extra,
+            }
         )
         del plan_seconds
     return Pair(name, seed, target, oracle, problem, rows)
 
 
-def peer_jobs(pairs: Sequence[Pair], *, airl: dict[str, Any], out: Path) -> list[dict[str, Any]]:
+def peer_jobs(
+    pairs: Sequence[Pair], *, mce: dict[str, Any], airl: dict[str, Any], out: Path
+) -> list[dict[str, Any]]:
     """The peer side's job list (plain JSON)."""
     jobs = []
     for p in pairs:
         base = {"problem": str(p.problem), "pair": p.name, "seed": p.seed}
-        jobs.append(base | {"id": f"{p.name}-{p.seed}-mce", "method": "imitation-mce", "patched": True, **MCE})
+        jobs.append(
+            base | {"id": f"{p.name}-{p.seed}-mce", "method": "imitation-mce", "patched": True, **mce}
+        )
         if p.name == AS_SHIPPED:
             jobs.append(
                 base
-                | {"id": f"{p.name}-{p.seed}-mce-shipped", "method": "imitation-mce-as-shipped", "patched": False, **MCE}
+                | {
+                    "id": f"{p.name}-{p.seed}-mce-shipped",
+                    "method": "imitation-mce-as-shipped",
+                    "patched": False,
+                    **mce,
+                }
             )
         if p.name in AIRL_PAIRS:
             jobs.append(base | {"id": f"{p.name}-{p.seed}-airl", "method": "imitation-airl", **airl})
@@ -309,7 +332,9 @@ def run_peer_side(python: Path, jobs: Sequence[dict[str, Any]], folder: Path) ->
     write_text(manifest, json.dumps({"jobs": list(jobs)}, indent=1))
     records = folder / "records.json"
     records.unlink(missing_ok=True)
-    env = os.environ | {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    # One BLAS thread (small problems, a shared machine); no tqdm bars from AIRL's rounds.
+    threads = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    env = os.environ | threads | {"TQDM_DISABLE": "1"}
     cmd = [str(python), str(HERE / "peer_side.py"), str(manifest), str(records)]
     proc = subprocess.run(cmd, env=env, check=False)
     if proc.returncode != 0 or not records.is_file():
@@ -387,6 +412,7 @@ def render(
     pairs: Sequence[str],
     seeds: Sequence[int],
     venv: dict[str, Any],
+    mce: dict[str, Any],
     airl: dict[str, Any],
     figure: str,
 ) -> list[tuple[str, str]]:
@@ -442,8 +468,13 @@ def render(
             iters = statistics.median(r["iterations"] for r in rs)
             gap = max(r["linf_gap"] for r in rs)
             diag.append(
-                [m, p, f"{conv}/{len(rs)} reached L-inf <= {MCE['linf_eps']:g}", f"{iters:.0f} steps (median)",
-                 f"largest final gap {gap:.2g}"]
+                [
+                    m,
+                    p,
+                    f"{conv}/{len(rs)} reached L-inf <= {mce['linf_eps']:g}",
+                    f"{iters:.0f} steps (median)",
+                    f"largest final gap {gap:.2g}",
+                ]
             )
         a = agg.get(("imitation-airl-reward", p))
         if a is not None:
@@ -455,9 +486,9 @@ def render(
             "Diagnostics",
             format_table(["method", "pair", "stopping", "setting", "other"], diag)
             + "\n\nimitation's MCE IRL: Adam, learning rate "
-            f"{MCE['lr']:g}, stopped by its own rule (L-inf gap between the expert's and the "
-            f"model's state occupancy at most {MCE['linf_eps']:g}, or gradient L2 norm at most "
-            f"{MCE['grad_l2_eps']:g}) or after {MCE['max_iter']:,} steps. The occupancies are "
+            f"{mce['lr']:g}, stopped by its own rule (L-inf gap between the expert's and the "
+            f"model's state occupancy at most {mce['linf_eps']:g}, or gradient L2 norm at most "
+            f"{mce['grad_l2_eps']:g}) or after {mce['max_iter']:,} steps. The occupancies are "
             "imitation's: unnormalised, summed over the H + 1 time steps of the demonstrations' horizon. "
             f"AIRL: {airl['total_timesteps']:,} environment steps of SB3 PPO per run ({airl['n_envs']} "
             f"environments, n_steps {airl['ppo_n_steps']}, batch {airl['ppo_batch_size']}, learning rate "
@@ -494,9 +525,13 @@ def prose(agg: dict[tuple[str, str], dict[str, Any]], *, pairs: Sequence[str]) -
             continue
         bits = [
             f"* `{p}`: the centroid scores {_score_cell(c)} in {_time_cell(c)}; imitation's patched MCE IRL "
-            f"{_score_cell(mce)} in {_time_cell(mce)} ({_ratio(mce['seconds'], c['seconds'])} the centroid's time)"
+            f"{_score_cell(mce)} in {_time_cell(mce)} "
+            f"({_ratio(mce['seconds'], c['seconds'])} the centroid's time)"
         ]
-        for m, label in (("maxent-sa", "the library's state-action MaxEnt"), ("maxent-s", "its state-only MaxEnt")):
+        for m, label in (
+            ("maxent-sa", "the library's state-action MaxEnt"),
+            ("maxent-s", "its state-only MaxEnt"),
+        ):
             a = agg.get((m, p))
             if a is not None:
                 bits.append(f"{label} {_score_cell(a)} in {_time_cell(a)}")
@@ -570,6 +605,7 @@ def _main(args: argparse.Namespace) -> int:
     n_seeds = args.seeds or (1 if args.quick else 3)
     seeds = list(range(n_seeds))
     airl = dict(QUICK_AIRL if args.quick else AIRL)
+    mce = dict(QUICK_MCE if args.quick else MCE)
     if args.airl_steps:
         airl["total_timesteps"] = int(args.airl_steps)
     out = args.out or (RESULTS_DIR / "quick" if args.quick else RESULTS_DIR)
@@ -587,7 +623,7 @@ def _main(args: argparse.Namespace) -> int:
             prepared.append(prepare(name, sc, seed, folder))
     print(f"library side: {time.perf_counter() - t0:.0f} s", flush=True)
 
-    jobs = peer_jobs(prepared, airl=airl, out=folder / "out")
+    jobs = peer_jobs(prepared, mce=mce, airl=airl, out=folder / "out")
     t1 = time.perf_counter()
     records = run_peer_side(args.venv / "bin" / "python", jobs, folder)
     print(f"peer side: {time.perf_counter() - t1:.0f} s", flush=True)
@@ -598,11 +634,18 @@ def _main(args: argparse.Namespace) -> int:
         rows += score_peer(by_key[(rec["pair"], rec["seed"])], rec)
     agg = aggregate(rows)
     pairs = list(PAIRS)
-    sections = render(agg, pairs=pairs, seeds=seeds, venv=venv, airl=airl, figure=f"peers{suffix}.png")
-    text = write_markdown(out / f"peers{suffix}.md", sections, title="imitation's MCE IRL and AIRL beside the centroid")
+    sections = render(
+        agg, pairs=pairs, seeds=seeds, venv=venv, mce=mce, airl=airl, figure=f"peers{suffix}.png"
+    )
+    text = write_markdown(
+        out / f"peers{suffix}.md", sections, title="imitation's MCE IRL and AIRL beside the centroid"
+    )
     plot(agg, pairs=pairs, path=out / f"peers{suffix}.png")
     clean = [{k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in r.items()} for r in rows]
-    write_text(out / f"peers{suffix}.json", json.dumps({"venv": venv, "airl": airl, "mce": MCE, "rows": clean}, indent=1))
+    write_text(
+        out / f"peers{suffix}.json",
+        json.dumps({"venv": venv, "airl": airl, "mce": mce, "rows": clean}, indent=1),
+    )
     print(text)
     return 0
 
