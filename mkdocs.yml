@@ -80,6 +80,7 @@ nav:
       - Demonstrations: api/data.md
       - Centroids: api/centroids.md
       - Wrappers and agents: api/agents.md
-      - Evaluation and scenarios: api/evaluation.md
+      - Evaluation and plotting: api/evaluation.md
+      - Experiments: api/experiments.md
       - Baselines: api/baselines.md
       - Environments: api/envs.md

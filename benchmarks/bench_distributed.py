@@ -44,8 +44,8 @@ import numpy as np  # noqa: E402
 from _timing import RESULTS_DIR, format_table, save_figure, write_markdown  # noqa: E402
 
 import centroid_gym as cg  # noqa: E402
-from centroid_gym import sweep  # noqa: E402
-from centroid_gym.sweep import run_sweep  # noqa: E402
+from centroid_gym.experiments import sweep  # noqa: E402
+from centroid_gym.experiments.sweep import run_sweep  # noqa: E402
 
 #: Jobs per Ray task in the batched run of the sample-complexity sweep.
 BATCH = 10

@@ -39,10 +39,10 @@ from _timing import RESULTS_DIR, fmt_seconds, format_table, median_time, write_m
 
 import centroid_gym as cg
 from centroid_gym.centroids import _reachable_support
+from centroid_gym.experiments import SCENARIOS, make_env
 from centroid_gym.lp import constrained_plan
 from centroid_gym.planning import _safe_states, support
 from centroid_gym.plotting import PolicyPanel, plot_policy_panels
-from centroid_gym.scenarios import SCENARIOS, make_env
 
 #: The authors' setup as the transfer benchmark registers it (target: the forbidden column).
 AUTHORS = SCENARIOS["authors-birl"]

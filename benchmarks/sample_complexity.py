@@ -20,7 +20,7 @@ Measured, over independent datasets per N:
   ``max V(r) - V^{pi_hat}(r)`` under the exact centroid r, beside the bound
   ``2 epsilon(N) / (1 - gamma')`` that ``prop: bound diff r`` gives.
 
-Each (model, N, dataset) is one job of the sweep runner (``centroid_gym.sweep``), with its
+Each (model, N, dataset) is one job of the sweep runner (``centroid_gym.experiments.sweep``), with its
 own seed, so ``--backend ray [--address ADDR] [--workers K]`` runs them on Ray and gives
 the same table as the default serial run; ``--out-jobs DIR`` keeps one record per job
 there and a rerun skips the jobs already done.
@@ -46,8 +46,8 @@ import centroid_gym as cg
 from centroid_gym._io import atomic_open
 from centroid_gym.centroids import estimate_centroid, exact_centroid, sample_bound, visit_probability
 from centroid_gym.evaluation import policy_value
+from centroid_gym.experiments.sweep import add_sweep_arguments, run_sweep, sweep_options
 from centroid_gym.plotting import save_figure
-from centroid_gym.sweep import add_sweep_arguments, run_sweep, sweep_options
 
 RESULTS = Path(__file__).resolve().parent / "results"
 DELTA = 0.1

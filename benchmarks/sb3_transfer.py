@@ -38,7 +38,7 @@ goal: its true return is about 0, like every agent trained on the same reward. T
 table reports that too; it is a property of the method, not of the agents.
 
 Torch runs on one thread: the networks are small and the cores shared. Each (model,
-agent) pair is one job of the sweep runner (``centroid_gym.sweep``): ``--backend ray
+agent) pair is one job of the sweep runner (``centroid_gym.experiments.sweep``): ``--backend ray
 [--address ADDR] [--workers K]`` trains the agents in parallel on Ray, and ``--out-jobs
 DIR`` keeps one record per finished agent (a rerun skips them).
 """
@@ -61,7 +61,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _timing import RESULTS_DIR, format_table, save_figure, write_markdown
 
 import centroid_gym as cg
-from centroid_gym.sweep import add_sweep_arguments, run_sweep, sweep_options
+from centroid_gym.experiments.sweep import add_sweep_arguments, run_sweep, sweep_options
 
 GAMMA = 0.95
 

@@ -4,7 +4,7 @@
     .venv/bin/python benchmarks/transfer.py --quick    # 2 seeds, a few small scenarios
 
 The work is a flat list of independent jobs (plain JSON dicts), each computed by
-``centroid_gym.scenarios.run_job``: one ``reference`` job per (scenario, target discount)
+``centroid_gym.experiments.run_job``: one ``reference`` job per (scenario, target discount)
 estimates the expected optimal value under the paper's prior (the only sampled part of
 the prior criterion, shared by every method and seed), and one ``run`` job per
 (scenario, seed) runs every method. :func:`centroid_gym.run_sweep` runs them, here
@@ -36,8 +36,7 @@ from typing import Any
 import numpy as np
 
 from centroid_gym._io import atomic_open
-from centroid_gym.plotting import plot_curves
-from centroid_gym.scenarios import (
+from centroid_gym.experiments import (
     SCENARIOS,
     SLIP_SCENARIOS,
     SLIP_SWEEP,
@@ -48,7 +47,8 @@ from centroid_gym.scenarios import (
     run_job,
     summarize,
 )
-from centroid_gym.sweep import add_sweep_arguments, run_sweep, sweep_options
+from centroid_gym.experiments.sweep import add_sweep_arguments, run_sweep, sweep_options
+from centroid_gym.plotting import plot_curves
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = Path(__file__).resolve().parent / "results"

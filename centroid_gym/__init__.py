@@ -40,6 +40,7 @@ from centroid_gym.evaluation import (
     prior_criterion,
     prior_suboptimality,
 )
+from centroid_gym.experiments.sweep import JobResult, run_sweep
 
 # Feasible-set sampling (feasible): random rewards of the expert's feasible set.
 from centroid_gym.feasible import feasible_reward_mean, sample_feasible_rewards, sample_hypercube_rewards
@@ -74,7 +75,6 @@ from centroid_gym.planning import (
 )
 from centroid_gym.recording import ExpertRecorder, collect, sample_demonstrations
 from centroid_gym.states import state_mapper
-from centroid_gym.sweep import JobResult, run_sweep
 from centroid_gym.wrappers import CentroidReward
 
 try:

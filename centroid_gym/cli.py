@@ -286,7 +286,7 @@ _FILE_ONLY = ("agent", "steps", "seed", "save_policy", "pi_min", "first_visit")
 
 
 def _scenario_from_args(args: argparse.Namespace) -> Any:
-    from centroid_gym.scenarios import EnvConfig, Scenario, get_scenario
+    from centroid_gym.experiments.scenarios import EnvConfig, Scenario, get_scenario
 
     if args.scenario:
         # Options of a custom pair would be ignored by a built-in scenario: refuse them.
@@ -357,7 +357,7 @@ def _run_seeds(
     desc: str,
     progress: bool | None = None,
 ) -> list:
-    from centroid_gym.scenarios import METHODS, run_scenario
+    from centroid_gym.experiments import METHODS, run_scenario
 
     names = list(methods) if methods else list(METHODS)
     steps = len(seeds) * (3 + len(scenario.target_gammas) * len(names))
@@ -378,7 +378,7 @@ def _run_seeds(
 def _transfer(args: argparse.Namespace) -> int:
     if args.centroid or args.demos:
         return _transfer_file(args)
-    from centroid_gym.scenarios import markdown_table, summarize
+    from centroid_gym.experiments.report import markdown_table, summarize
 
     _refuse(args, _FILE_ONLY, "--scenario/--source", " (options of --centroid/--demos)")
     scenario = _scenario_from_args(args)
@@ -484,7 +484,7 @@ def _transfer_file(args: argparse.Namespace) -> int:
 
 # -- plot --------------------------------------------------------------------------------
 def _plot(args: argparse.Namespace) -> int:
-    from centroid_gym.scenarios import get_scenario, plot_run, run_scenario
+    from centroid_gym.experiments import get_scenario, plot_run, run_scenario
 
     sc = get_scenario(args.scenario)  # argparse offers only the scenarios with a grid
     wanted = [f"centroid-{sc.model}" if m == "centroid" else m for m in args.methods]
@@ -551,7 +551,7 @@ def _bench(args: argparse.Namespace) -> int:
 
 # -- demo --------------------------------------------------------------------------------
 def _demo(args: argparse.Namespace) -> int:
-    from centroid_gym.scenarios import get_scenario, markdown_table, plot_run, summarize
+    from centroid_gym.experiments import get_scenario, markdown_table, plot_run, summarize
 
     t0 = time.perf_counter()
     sc = get_scenario("opt-reversed")
@@ -612,7 +612,7 @@ def _env_options(p: argparse.ArgumentParser, *, what: str) -> None:
 
 def _parser() -> argparse.ArgumentParser:
     from centroid_gym import __version__
-    from centroid_gym.scenarios import METHODS, SCENARIOS
+    from centroid_gym.experiments import METHODS, SCENARIOS
 
     parser = argparse.ArgumentParser(
         prog="centroid-gym",

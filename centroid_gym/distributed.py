@@ -31,9 +31,9 @@ from centroid_gym._checks import check_bool, check_int, describe
 from centroid_gym._progress import show_progress
 from centroid_gym.counts import Counts
 from centroid_gym.data import Demonstrations, _check_json
+from centroid_gym.experiments.sweep import _check_options, import_ray, ray_map
 from centroid_gym.recording import collect, env_metadata
 from centroid_gym.states import StateFn
-from centroid_gym.sweep import _check_options, import_ray, ray_map
 
 __all__ = ["DEFAULT_EPISODES_PER_SHARD", "collect_counts", "collect_shards", "shard_plan"]
 
@@ -130,7 +130,7 @@ def collect_shards(
             Ray started here); serial: ignored (one shard after the other).
         backend: ``"serial"`` or ``"ray"``.
         address: Ray only: ``None`` starts a local Ray, ``"auto"`` or ``"ray://..."``
-            joins a cluster (see :func:`~centroid_gym.sweep.run_sweep`).
+            joins a cluster (see :func:`~centroid_gym.experiments.sweep.run_sweep`).
         episodes_per_shard: the episodes of one shard (part of what the seed means).
         counts: return :class:`~centroid_gym.Counts` (summed on the driver; workers
             send only ``(S, A)`` tables) instead of the episodes.

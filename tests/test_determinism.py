@@ -15,7 +15,7 @@ import gymnasium as gym
 import numpy as np
 
 import centroid_gym as cg
-from centroid_gym import scenarios
+from centroid_gym import experiments
 from centroid_gym.feasible import sample_feasible_rewards
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -100,10 +100,10 @@ def _table_without_times(rows: list[dict]) -> list[tuple]:
 
 
 def test_same_seed_gives_identical_benchmark_tables():
-    scenario = scenarios.get_scenario("opt-reversed")
+    scenario = experiments.get_scenario("opt-reversed")
     methods = ["centroid-opt", "centroid-birl", "mimic", "bc", "best-case", "oracle"]
-    runs = [scenarios.run_scenario(scenario, seed=s, methods=methods, n_feasible=20) for s in (4, 4, 5)]
-    tables = [_table_without_times(scenarios.summarize([r])) for r in runs]
+    runs = [experiments.run_scenario(scenario, seed=s, methods=methods, n_feasible=20) for s in (4, 4, 5)]
+    tables = [_table_without_times(experiments.summarize([r])) for r in runs]
     assert tables[0] == tables[1]
     # The seed reaches the random draws: another seed gives another table (the OPT
     # expert's demonstrations on the deterministic grid are the same for every seed,

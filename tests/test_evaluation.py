@@ -166,7 +166,7 @@ def test_oracle_policy_sets_the_reference():
 
 
 def test_summarize_and_markdown_table():
-    from centroid_gym.scenarios import MethodResult, ScenarioRun, get_scenario, markdown_table, summarize
+    from centroid_gym.experiments import MethodResult, ScenarioRun, get_scenario, markdown_table, summarize
 
     sc = get_scenario("opt-reversed")
 
@@ -206,7 +206,7 @@ def test_summarize_and_markdown_table():
 def test_scenario_scores_end_to_end():
     """A tiny scenario: the oracle scores 0, the exact centroid is optimal for the
     criterion it minimises (0 up to sampling error), the same seed gives the same scores."""
-    from centroid_gym.scenarios import EnvConfig, Scenario, run_scenario
+    from centroid_gym.experiments import EnvConfig, Scenario, run_scenario
 
     grid = {"size": 3, "start": (0, 0), "reward": [(2, 2)]}
     sc = Scenario(

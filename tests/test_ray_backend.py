@@ -20,7 +20,7 @@ ray = pytest.importorskip("ray")
 from _sweep_jobs import always_die, die_once, estimate, fail, nap, square  # noqa: E402
 
 import centroid_gym as cg  # noqa: E402
-from centroid_gym.sweep import run_sweep  # noqa: E402
+from centroid_gym.experiments.sweep import run_sweep  # noqa: E402
 
 pytestmark = pytest.mark.xdist_group("ray")
 

@@ -9,17 +9,18 @@ import numpy as np
 import pytest
 
 import centroid_gym as cg
-from centroid_gym.scenarios import (
+from centroid_gym.experiments import (
     SCENARIOS,
     SLIP_SCENARIOS,
     SLIP_SWEEP,
-    _target_model,
     apply_references,
     get_scenario,
+    make_env,
     prior_reference,
     run_job,
     run_scenario,
     summarize,
+    target_model,
 )
 
 
@@ -29,13 +30,13 @@ def test_authors_setup_is_the_released_one():
         assert (sc.model, sc.gamma, sc.target_gammas, sc.budget) == (model, 0.8, (0.8,), 0.0)
         if model == "birl":
             assert sc.temperature == 0.5
-        target = _target_model(sc, 0.8)
+        target = target_model(sc, 0.8)
         # Start (4, 3) and goal (3, 6) as (row, col); forbidden: column 5, rows 0-5.
         assert target.mdp.initial[4 * 10 + 3] == 1.0
         assert set(np.flatnonzero(target.reward.max(axis=1) > 0)) == {3 * 10 + 6}
         assert set(np.flatnonzero(target.cost.max(axis=1) > 0)) == {r * 10 + 5 for r in range(6)}
         # Same dynamics in M' as in M.
-        source = cg.TabularMDP.from_env(cg.scenarios.make_env(sc.source), gamma=0.8)
+        source = cg.TabularMDP.from_env(make_env(sc.source), gamma=0.8)
         assert (target.mdp.sparse_transitions() != source.mdp.sparse_transitions()).nnz == 0
 
 
@@ -43,16 +44,16 @@ def test_pure_shifts_change_one_thing():
     for model in ("opt", "mce", "birl"):
         sc = get_scenario(f"start-shift-{model}")
         assert sc.target_gammas == (sc.gamma,) and sc.budget is None
-        src = cg.TabularMDP.from_env(cg.scenarios.make_env(sc.source), gamma=sc.gamma)
-        tgt = _target_model(sc, sc.gamma)
+        src = cg.TabularMDP.from_env(make_env(sc.source), gamma=sc.gamma)
+        tgt = target_model(sc, sc.gamma)
         assert (tgt.mdp.sparse_transitions() != src.mdp.sparse_transitions()).nnz == 0
         np.testing.assert_array_equal(tgt.reward, src.reward)
         # The new start lies outside what the exact OPT expert ever visits.
         expert = cg.expert_policy(src.mdp, src.reward, model="opt")
         assert not cg.support(src.mdp, expert)[np.argmax(tgt.mdp.initial)]
     sc = get_scenario("discount-shift-birl")
-    src = cg.TabularMDP.from_env(cg.scenarios.make_env(sc.source), gamma=sc.gamma)
-    tgt = _target_model(sc, 0.95)
+    src = cg.TabularMDP.from_env(make_env(sc.source), gamma=sc.gamma)
+    tgt = target_model(sc, 0.95)
     assert (tgt.mdp.sparse_transitions() != src.mdp.sparse_transitions()).nnz == 0
     np.testing.assert_array_equal(tgt.mdp.initial, src.mdp.initial)
     # The discount shift changes the optimum: the expert's goal is not the target's.
@@ -65,7 +66,7 @@ def test_slip_sweep_moves_sideways_with_probability_q():
     assert len(SLIP_SCENARIOS) == len(SLIP_SWEEP) >= 6 and SLIP_SWEEP[0] == 0 and SLIP_SWEEP[-1] == 2 / 3
     right, s = 1, 1 * 12 + 5  # CliffWalking: action 1 moves right; (1, 5) is inside the grid
     for name, q in zip(SLIP_SCENARIOS, SLIP_SWEEP, strict=True):
-        P = _target_model(SCENARIOS[name], 0.95).mdp.dense_transitions()
+        P = target_model(SCENARIOS[name], 0.95).mdp.dense_transitions()
         row = P[s, right]
         assert row[s + 1] == pytest.approx(1 - q)  # the intended move
         assert row[s - 12] == pytest.approx(q / 2) and row[s + 12] == pytest.approx(q / 2)  # sideways

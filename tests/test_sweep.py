@@ -9,8 +9,8 @@ import json
 import pytest
 from _sweep_jobs import estimate, fail, square
 
-from centroid_gym import sweep
-from centroid_gym.sweep import job_key, run_sweep
+from centroid_gym.experiments import sweep
+from centroid_gym.experiments.sweep import job_key, run_sweep
 
 
 def calls(folder) -> dict[int, int]:

@@ -10,7 +10,7 @@ of a sample-complexity curve, agents trained on a recovered reward) writes them 
 then calls :func:`run_sweep` and builds its tables from the results, which come back in
 job order whatever the order in which they finished::
 
-    from centroid_gym.sweep import run_sweep
+    from centroid_gym.experiments.sweep import run_sweep
 
     def one_seed(job: dict) -> dict:          # top level of an importable module
         return {"loss": float(job["seed"]) ** 2}

@@ -1,0 +1,93 @@
+"""The experiments package: one registry of methods whose entries say what they report,
+and the old module paths kept for one release with a warning."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+import warnings
+
+import numpy as np
+import pytest
+
+import centroid_gym as cg
+from centroid_gym import experiments
+from centroid_gym.experiments import METHODS, NEEDS, Method, get_scenario, run_scenario
+
+
+def test_every_registered_method_says_what_it_needs_and_is_its_own_key():
+    assert list(METHODS)[:3] == ["centroid-opt", "centroid-mce", "centroid-birl"]
+    for name, method in METHODS.items():
+        assert isinstance(method, Method) and method.name == name
+        assert method.needs and set(method.needs) <= set(NEEDS)
+    # Only the oracle looks at the true reward of M'.
+    assert [n for n, m in METHODS.items() if "true reward" in m.needs] == ["oracle"]
+    with pytest.raises(ValueError, match="needs must be names from"):
+        Method("x", "x", ("the answer",), METHODS["bc"].plan)
+    with pytest.raises(ValueError, match="method must be one of"):
+        experiments.get_method("nope")
+
+
+def test_the_diagnostics_a_run_reports_are_the_ones_the_registry_declares():
+    sc = get_scenario("opt-reversed").with_options(n_episodes=3)
+    iterative = ["maxent", "policy-walk"]
+    run = run_scenario(sc, seed=0, methods=["centroid-opt", *iterative], n_feasible=0, maxent_iter=4,
+                       policy_walk_samples=20, check_convergence=True)
+    declared = {d.key for name in iterative for d in METHODS[name].diagnostics}
+    assert set(run.diagnostics) == declared
+    # The methods without a fit declare nothing and report nothing.
+    run = run_scenario(sc, seed=0, methods=["centroid-opt", "bc"], n_feasible=0)
+    assert dict(run.diagnostics) == {}
+    assert all(not METHODS[m].diagnostics and METHODS[m].fit is None for m in ("centroid-opt", "bc"))
+
+
+def test_a_method_of_ones_own_runs_beside_the_registered_ones_and_is_fitted_once_per_seed():
+    calls = []
+    maxent = METHODS["maxent"]
+
+    def counting(ctx):
+        calls.append(ctx.seed)
+        return maxent.fit(ctx)
+
+    def planned(ctx, target, cost, budget):  # a fit is kept under its method's name
+        return cg.plan(target, ctx.fitted["my-maxent"].reward, cost=cost, budget=budget)
+
+    mine = Method("my-maxent", "MaxEnt, counted", maxent.needs, planned, fit=counting)
+    sc = get_scenario("opt-reversed").with_options(n_episodes=3)
+    run = run_scenario(sc, seed=1, methods=["maxent", mine], n_feasible=0, maxent_iter=4)
+    assert len(sc.target_gammas) == 2 and calls == [1]  # one fit for the two targets
+    rows = {(r.method, r.target_gamma): r for r in run.results}
+    assert set(rows) == {(m, g) for m in ("maxent", "my-maxent") for g in sc.target_gammas}
+    for g in sc.target_gammas:  # the same reward planned twice: the same policy
+        np.testing.assert_array_equal(rows["maxent", g].policy, rows["my-maxent", g].policy)
+    with pytest.raises(ValueError, match="or Method objects, got 3"):
+        run_scenario(sc, methods=["bc", 3])
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "name"),
+    [
+        ("centroid_gym.scenarios", "centroid_gym.experiments.run", "run_scenario"),
+        ("centroid_gym.scenarios", "centroid_gym.experiments.methods", "METHODS"),
+        ("centroid_gym.sweep", "centroid_gym.experiments.sweep", "run_sweep"),
+    ],
+)
+def test_the_old_module_paths_still_import_the_same_objects_with_a_warning(old, new, name):
+    saved = sys.modules.pop(old, None)
+    try:
+        with pytest.warns(DeprecationWarning, match="centroid_gym.experiments"):
+            module = importlib.import_module(old)
+        assert getattr(module, name) is getattr(importlib.import_module(new), name)
+    finally:
+        if saved is not None:
+            sys.modules[old] = saved
+
+
+def test_the_package_names_stay_and_do_not_warn():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)
+        assert cg.run_sweep is experiments.run_sweep
+        assert cg.JobResult is experiments.JobResult
+    assert set(experiments.__all__) <= set(dir(experiments))
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        experiments.nope  # noqa: B018
