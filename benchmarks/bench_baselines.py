@@ -78,7 +78,7 @@ def time_baselines(size: int, *, repeats: int, pw_samples: int, pw_repeats: int)
         "BC transfer": lambda: bc_transfer(target, demos).policy,
         "best case (BIRL)": lambda: best_case(source, target, demos, model="birl", rng=rng).policy,
         f"MaxEnt IRL ({MAXENT_STEPS} steps) + plan": lambda: maxent_irl(
-            source, demos, n_iter=MAXENT_STEPS, tol=1e-12, target=target
+            source, demos, solver="ascent", alpha=0.0, max_iter=MAXENT_STEPS, tol=1e-12, target=target
         ).policy,
     }
     times: dict[str, list[float]] = {name: [] for name in methods}
@@ -173,7 +173,9 @@ def maxent_comparison(size: int, *, steps: int, repeats: int) -> tuple[list, dic
         return opt.count
 
     def ours():
-        return maxent_irl(mdp, demos, n_iter=steps, tol=1e-12, learning_rate=MAXENT_COMPARE_LR).n_iter
+        return maxent_irl(
+            mdp, demos, solver="ascent", alpha=0.0, max_iter=steps, tol=1e-12, learning_rate=MAXENT_COMPARE_LR
+        ).n_iter
 
     t_ours, t_theirs = [], []
     with warnings.catch_warnings():

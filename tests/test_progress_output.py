@@ -68,8 +68,8 @@ def test_long_jobs_show_a_bar_only_when_asked_and_give_the_same_results(monkeypa
         ).q_,
         "policy_walk": lambda p: policy_walk(mdp, demos, n_samples=200, rng=np.random.default_rng(1),
                                              progress=p).reward,
-        "maxent_irl": lambda p: maxent_irl(mdp, cg.occupancy(mdp, np.eye(5)[[1, 3, 4, 4]]), n_iter=5,
-                                           tol=1e-12, progress=p).reward,
+        "maxent_irl": lambda p: maxent_irl(mdp, cg.occupancy(mdp, np.eye(5)[[1, 3, 4, 4]]), max_iter=5,
+                                           gtol=1e-14, progress=p).reward,
     }
     for desc, job in jobs.items():
         with warnings.catch_warnings():
