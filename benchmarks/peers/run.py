@@ -54,11 +54,11 @@ from _timing import CACHE_DIR, RESULTS_DIR, format_table, save_figure, write_mar
 from exchange import export_problem, score_policy, score_reward  # noqa: E402
 
 from centroid_gym import baselines  # noqa: E402
+
+# The one place the scenario API is imported from.
+from centroid_gym.experiments import EnvConfig, Scenario, get_scenario, make_env, run_scenario  # noqa: E402
 from centroid_gym.planning import ConvergenceWarning  # noqa: E402
 from centroid_gym.recording import collect  # noqa: E402
-
-# The one place the scenario API is imported from (the experiments package may move it).
-from centroid_gym.scenarios import EnvConfig, Scenario, get_scenario, make_env, run_scenario  # noqa: E402
 
 #: The peers venv and what goes into it, in this order (torch's CPU build first, so the
 #: second install pulls no other torch).
@@ -115,8 +115,8 @@ AIRL = {
 }
 QUICK_AIRL = AIRL | {"total_timesteps": 3_000}
 #: The library's MaxEnt: the strengths of the Gaussian prior tried by held-out likelihood.
-ALPHAS = (1e-5, 1e-4, 1e-3, 1e-2)
-N_FOLDS = 3
+ALPHAS = (1e-5, 1e-4, 1e-3, 1e-2, 1e-1)
+N_FOLDS = 5
 
 #: Row labels, in the order of the tables, with what each row is.
 METHODS = {
