@@ -99,8 +99,8 @@ AS_SHIPPED = "start-shift-mce"
 #: imitation's MCE IRL: Adam at this learning rate (its default 0.01 crawls), stopped by
 #: its own rule: L-inf occupancy gap <= linf_eps or gradient L2 norm <= grad_l2_eps
 #: (both its defaults), or max_iter steps.
-MCE = {"lr": 0.5, "linf_eps": 1e-3, "grad_l2_eps": 1e-4, "max_iter": 1_000}
-QUICK_MCE = MCE | {"max_iter": 100}
+MCE = {"lr": 0.5, "linf_eps": 1e-3, "grad_l2_eps": 1e-4, "max_iter": 500}
+QUICK_MCE = MCE | {"max_iter": 50}
 #: imitation's AIRL: environment steps of PPO per run, and the rest of its settings.
 AIRL = {
     "total_timesteps": 30_000,
@@ -113,10 +113,11 @@ AIRL = {
     "n_disc_updates_per_round": 4,
     "gen_replay_buffer_capacity": 2048,
 }
-QUICK_AIRL = AIRL | {"total_timesteps": 3_000}
+QUICK_AIRL = AIRL | {"total_timesteps": 2_048}
 #: The library's MaxEnt: the strengths of the Gaussian prior tried by held-out likelihood.
-ALPHAS = (1e-5, 1e-4, 1e-3, 1e-2, 1e-1)
-N_FOLDS = 5
+ALPHAS = (1e-4, 1e-3, 1e-2, 1e-1)
+N_FOLDS = 3
+QUICK_ALPHAS, QUICK_FOLDS = (1e-3, 1e-2), 2
 
 #: Row labels, in the order of the tables, with what each row is.
 METHODS = {
@@ -214,7 +215,9 @@ def _has_map_maxent() -> bool:
     return "features" in params and "alpha" in params and hasattr(baselines, "select_alpha")
 
 
-def library_maxent(source: Any, demos: Any, *, features: str, seed: int) -> dict[str, Any]:
+def library_maxent(
+    source: Any, demos: Any, *, features: str, seed: int, alphas: Sequence[float], n_folds: int
+) -> dict[str, Any]:
     """The library's MaxEnt reward with ``features`` (``"state_action"`` or ``"state"``):
     ``alpha`` by held-out likelihood, then the fit at that alpha; times of both."""
     if not _has_map_maxent():
@@ -236,7 +239,7 @@ def library_maxent(source: Any, demos: Any, *, features: str, seed: int) -> dict
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         sel = baselines.select_alpha(
-            source, demos, alphas=ALPHAS, n_folds=N_FOLDS, features=features, seed=seed
+            source, demos, alphas=alphas, n_folds=n_folds, features=features, seed=seed
         )
         t1 = time.perf_counter()
         res = baselines.maxent_irl(source, demos, features=features, alpha=sel.alpha)
@@ -251,7 +254,7 @@ def library_maxent(source: Any, demos: Any, *, features: str, seed: int) -> dict
     }
 
 
-def prepare(name: str, sc: Scenario, seed: int, folder: Path) -> Pair:
+def prepare(name: str, sc: Scenario, seed: int, folder: Path, *, quick: bool = False) -> Pair:
     """Run the library's methods on one (pair, seed) and export its problem for the peers."""
     g = sc.target_gammas[0]
     cent = f"centroid-{sc.model}"
@@ -278,7 +281,8 @@ def prepare(name: str, sc: Scenario, seed: int, folder: Path) -> Pair:
         }
     ]
     for method, features in (("maxent-sa", "state_action"), ("maxent-s", "state")):
-        m = library_maxent(run.source.mdp, demos, features=features, seed=seed)
+        grid, folds = (QUICK_ALPHAS, QUICK_FOLDS) if quick else (ALPHAS, N_FOLDS)
+        m = library_maxent(run.source.mdp, demos, features=features, seed=seed, alphas=grid, n_folds=folds)
         if m["reward"] is None:
             continue
         t0 = time.perf_counter()
@@ -593,8 +597,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--airl-steps", type=int, default=None, help="AIRL's environment steps per run")
     parser.add_argument("--out", type=Path, default=None, help="results folder")
     parser.add_argument("--venv", type=Path, default=PEERS_VENV, help="the peers venv (built when missing)")
+    parser.add_argument(
+        "--page-only", action="store_true", help="rewrite the page and figure from peers.json"
+    )
     args = parser.parse_args(argv)
     try:
+        if args.page_only:
+            out = args.out or (RESULTS_DIR / "quick" if args.quick else RESULTS_DIR)
+            suffix = "_quick" if args.quick else ""
+            return write_page(json.loads((out / f"peers{suffix}.json").read_text()), out=out, suffix=suffix)
         return _main(args)
     except PeersError as exc:
         print(f"peers: {exc}", file=sys.stderr)
@@ -612,7 +623,7 @@ def _main(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     suffix = "_quick" if args.quick else ""
     venv = ensure_peers_venv(args.venv)
-    folder = CACHE_DIR / "peers"
+    folder = CACHE_DIR / ("peers_quick" if args.quick else "peers")
     (folder / "out").mkdir(parents=True, exist_ok=True)
 
     t0 = time.perf_counter()
@@ -620,7 +631,7 @@ def _main(args: argparse.Namespace) -> int:
     for name, sc in PAIRS.items():
         for seed in seeds:
             print(f"library: {name} seed {seed}", flush=True)
-            prepared.append(prepare(name, sc, seed, folder))
+            prepared.append(prepare(name, sc, seed, folder, quick=args.quick))
     print(f"library side: {time.perf_counter() - t0:.0f} s", flush=True)
 
     jobs = peer_jobs(prepared, mce=mce, airl=airl, out=folder / "out")
@@ -632,6 +643,15 @@ def _main(args: argparse.Namespace) -> int:
     rows = [r for p in prepared for r in p.rows]
     for rec in records:
         rows += score_peer(by_key[(rec["pair"], rec["seed"])], rec)
+    clean = [{k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in r.items()} for r in rows]
+    raw = {"venv": venv, "seeds": seeds, "airl": airl, "mce": mce, "rows": clean}
+    write_text(out / f"peers{suffix}.json", json.dumps(raw, indent=1))
+    return write_page(raw, out=out, suffix=suffix)
+
+
+def write_page(raw: dict[str, Any], *, out: Path, suffix: str) -> int:
+    """The page and the figure from the rows of ``peers.json``."""
+    rows, venv, airl, mce, seeds = raw["rows"], raw["venv"], raw["airl"], raw["mce"], raw["seeds"]
     agg = aggregate(rows)
     pairs = list(PAIRS)
     sections = render(
@@ -641,11 +661,6 @@ def _main(args: argparse.Namespace) -> int:
         out / f"peers{suffix}.md", sections, title="imitation's MCE IRL and AIRL beside the centroid"
     )
     plot(agg, pairs=pairs, path=out / f"peers{suffix}.png")
-    clean = [{k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in r.items()} for r in rows]
-    write_text(
-        out / f"peers{suffix}.json",
-        json.dumps({"venv": venv, "airl": airl, "mce": mce, "rows": clean}, indent=1),
-    )
     print(text)
     return 0
 
