@@ -74,6 +74,7 @@ nav:
   - Results:
       - Transfer benchmark: transfer.md
       - Benchmarks: benchmarks.md
+      - Beside imitation: peers.md
       - Trust: trust.md
   - API reference:
       - Model and planning: api/model.md

@@ -1,7 +1,7 @@
 """The centroid beside the field's own library: imitation's MCE IRL and AIRL as peers.
 
     make peers                                   # builds .venv-peers/ if missing, then runs this
-    .venv/bin/python benchmarks/peers/run.py     # 3 seeds, AIRL 30,000 environment steps a run
+    .venv/bin/python benchmarks/peers/run.py     # 3 seeds, AIRL 20,000 environment steps a run
     .venv/bin/python benchmarks/peers/run.py --quick   # 1 seed, AIRL 3,000 steps, results/quick/
 
 ``imitation`` 1.0.1 (HumanCompatibleAI) pins gymnasium 0.29 and stable-baselines3 2.2.1,
@@ -103,7 +103,7 @@ MCE = {"lr": 0.5, "linf_eps": 1e-3, "grad_l2_eps": 1e-4, "max_iter": 500}
 QUICK_MCE = MCE | {"max_iter": 50}
 #: imitation's AIRL: environment steps of PPO per run, and the rest of its settings.
 AIRL = {
-    "total_timesteps": 30_000,
+    "total_timesteps": 20_000,
     "n_envs": 4,
     "ppo_n_steps": 256,
     "ppo_batch_size": 64,
@@ -330,20 +330,40 @@ def peer_jobs(
     return jobs
 
 
+def job_groups(jobs: Sequence[dict[str, Any]]) -> dict[str, list[dict[str, Any]]]:
+    """The peer jobs in groups that run as separate processes at once: every MCE IRL job in
+    one, AIRL's jobs one process per pair (its runs dominate the time)."""
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for j in jobs:
+        key = f"airl-{j['pair']}" if j["method"] == "imitation-airl" else "mce"
+        groups.setdefault(key, []).append(j)
+    return groups
+
+
 def run_peer_side(python: Path, jobs: Sequence[dict[str, Any]], folder: Path) -> list[dict[str, Any]]:
-    """Run ``peer_side.py`` on ``jobs`` in the peers venv; return its records."""
-    manifest = folder / "jobs.json"
-    write_text(manifest, json.dumps({"jobs": list(jobs)}, indent=1))
-    records = folder / "records.json"
-    records.unlink(missing_ok=True)
+    """Run ``peer_side.py`` on ``jobs`` in the peers venv, one process per group of
+    :func:`job_groups`, all at once (one thread each); return the records in job order."""
     # One BLAS thread (small problems, a shared machine); no tqdm bars from AIRL's rounds.
     threads = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     env = os.environ | threads | {"TQDM_DISABLE": "1"}
-    cmd = [str(python), str(HERE / "peer_side.py"), str(manifest), str(records)]
-    proc = subprocess.run(cmd, env=env, check=False)
-    if proc.returncode != 0 or not records.is_file():
-        raise PeersError(f"the peer side failed (exit {proc.returncode}): {' '.join(cmd)}")
-    return json.loads(records.read_text())["records"]
+    procs = []
+    for key, group in job_groups(jobs).items():
+        manifest, records = folder / f"jobs-{key}.json", folder / f"records-{key}.json"
+        write_text(manifest, json.dumps({"jobs": group}, indent=1))
+        records.unlink(missing_ok=True)
+        cmd = [str(python), str(HERE / "peer_side.py"), str(manifest), str(records)]
+        procs.append((cmd, records, subprocess.Popen(cmd, env=env)))
+    out: list[dict[str, Any]] = []
+    failed = []
+    for cmd, records, proc in procs:
+        if proc.wait() != 0 or not records.is_file():
+            failed.append(f"exit {proc.returncode}: {' '.join(cmd)}")
+        else:
+            out += json.loads(records.read_text())["records"]
+    if failed:
+        raise PeersError(f"the peer side failed ({'; '.join(failed)})")
+    order = {j["id"]: i for i, j in enumerate(jobs)}
+    return sorted(out, key=lambda r: order[r["id"]])
 
 
 def score_peer(pair: Pair, record: dict[str, Any]) -> list[dict[str, Any]]:
@@ -434,7 +454,14 @@ def render(
         "also its plan in M'), every row measured in the same run on a shared, loaded 2-core "
         "machine: read ratios, not absolute times.",
         "",
-        "Pairs: " + "; ".join(f"`{p}`: {titles[p]}" for p in pairs) + ".",
+        "Pairs: "
+        + "; ".join(
+            f"`{p}`: {titles[p]} ({PAIRS[p].n_episodes} demonstrations of {PAIRS[p].horizon} steps, "
+            f"gamma {PAIRS[p].gamma:g}; the centroid row is `centroid-{PAIRS[p].model}`)"
+            for p in pairs
+        )
+        + ". The library's MaxEnt time is the fit at the chosen alpha; choosing alpha (held-out "
+        "likelihood, k-fold over the episodes) is timed under Diagnostics.",
         "",
         *(f"* `{m}`: {METHODS[m]}." for m in methods),
     ]
@@ -527,10 +554,14 @@ def prose(agg: dict[tuple[str, str], dict[str, Any]], *, pairs: Sequence[str]) -
         c, mce = agg.get(("centroid", p)), agg.get(("imitation-mce", p))
         if c is None or mce is None:
             continue
+        reached = sum(bool(r["reached_tol"]) for r in mce["rows"])
         bits = [
             f"* `{p}`: the centroid scores {_score_cell(c)} in {_time_cell(c)}; imitation's patched MCE IRL "
             f"{_score_cell(mce)} in {_time_cell(mce)} "
-            f"({_ratio(mce['seconds'], c['seconds'])} the centroid's time)"
+            f"({_ratio(mce['seconds'], c['seconds'])} the centroid's time; it reached its tolerance on "
+            f"{reached} of {mce['n']} seeds"
+            + ("" if reached == mce["n"] else f", stopped at its step cap on {mce['n'] - reached}")
+            + ")"
         ]
         for m, label in (
             ("maxent-sa", "the library's state-action MaxEnt"),
@@ -577,16 +608,32 @@ def plot(agg: dict[tuple[str, str], dict[str, Any]], *, pairs: Sequence[str], pa
     for ax in (ax_s, ax_t):
         ax.set_xticks(x)
         ax.set_xticklabels(pairs)
-    ax_s.axhline(1.0, color="0.4", lw=0.8, ls="--")
-    ax_s.text(len(pairs) - 0.5, 1.0, "uniform policy", ha="right", va="bottom", fontsize=8, color="0.3")
-    ax_s.set_ylabel("normalised suboptimality in M' (0 oracle)")
+    ax_s.axhline(1.0, color="0.4", lw=0.8, ls="--", label="uniform policy (1)")
+    ax_s.set_ylabel("normalised suboptimality in M' (0 = oracle)")
     ax_s.set_title("Transfer score, mean ± SE over seeds (lower is better)", fontsize=10)
     ax_t.set_yscale("log")
-    ax_t.set_ylabel("wall time of the fit (s, log scale)")
-    ax_t.set_title("Wall time, median over seeds", fontsize=10)
+    ax_t.set_ylabel("seconds (log scale)")
+    ax_t.set_title("Wall time of each method's fit, median over seeds", fontsize=10)
     handles, labels = ax_s.get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=8, frameon=False)
-    fig.subplots_adjust(bottom=0.25, wspace=0.25)
+    fig.legend(
+        handles, labels, loc="lower center", ncol=4, fontsize=8, frameon=False, bbox_to_anchor=(0.5, 0.0)
+    )
+    # Methods not run on every pair, grouped by the pairs they ran on (AIRL's two rows as one).
+    short = {"imitation-airl-reward": "AIRL", "imitation-airl-policy": None}
+    where: dict[tuple[str, ...], list[str]] = {}
+    for m in methods:
+        ran = tuple(p for p in pairs if (m, p) in agg)
+        if len(ran) < len(pairs) and short.get(m, m) is not None:
+            where.setdefault(ran, []).append(short.get(m, m))
+    note = "A dot marks a score of about 0."
+    if where:
+        note += (
+            " Gaps: not run ("
+            + "; ".join(f"{', '.join(v)} on {' and '.join(k)} only" for k, v in where.items())
+            + ")."
+        )
+    fig.text(0.5, 0.115, note, ha="center", fontsize=8, color="0.25")
+    fig.subplots_adjust(bottom=0.24, wspace=0.22)
     save_figure(fig, path)
 
 
