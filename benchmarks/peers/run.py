@@ -1,7 +1,7 @@
 """The centroid beside the field's own library: imitation's MCE IRL and AIRL as peers.
 
     make peers                                   # builds .venv-peers/ if missing, then runs this
-    .venv/bin/python benchmarks/peers/run.py     # 3 seeds, AIRL 20,000 environment steps a run
+    .venv/bin/python benchmarks/peers/run.py     # 3 seeds, AIRL 10,000 environment steps a run
     .venv/bin/python benchmarks/peers/run.py --quick   # 1 seed, AIRL 3,000 steps, results/quick/
 
 ``imitation`` 1.0.1 (HumanCompatibleAI) pins gymnasium 0.29 and stable-baselines3 2.2.1,
@@ -99,11 +99,11 @@ AS_SHIPPED = "start-shift-mce"
 #: imitation's MCE IRL: Adam at this learning rate (its default 0.01 crawls), stopped by
 #: its own rule: L-inf occupancy gap <= linf_eps or gradient L2 norm <= grad_l2_eps
 #: (both its defaults), or max_iter steps.
-MCE = {"lr": 0.5, "linf_eps": 1e-3, "grad_l2_eps": 1e-4, "max_iter": 500}
-QUICK_MCE = MCE | {"max_iter": 50}
+MCE = {"lr": 0.5, "linf_eps": 1e-3, "grad_l2_eps": 1e-4, "max_iter": 200}
+QUICK_MCE = MCE | {"max_iter": 20}
 #: imitation's AIRL: environment steps of PPO per run, and the rest of its settings.
 AIRL = {
-    "total_timesteps": 20_000,
+    "total_timesteps": 10_000,
     "n_envs": 4,
     "ppo_n_steps": 256,
     "ppo_batch_size": 64,
@@ -147,7 +147,8 @@ def _run_logged(cmd: Sequence[str], log: Path) -> None:
         lines = [ln.strip() for ln in log.read_text(errors="replace").splitlines() if ln.strip()]
         errors = [ln for ln in lines if "ERROR" in ln] or lines[-1:]
         raise PeersError(
-            f"building the peers venv failed at `{' '.join(cmd[-2:])}` (exit {proc.returncode}): "
+            f"building the peers venv failed at `{' '.join(c for c in cmd[1:] if c != '--quiet')}` "
+            f"(exit {proc.returncode}): "
             f"{errors[-1] if errors else 'no output'} (log: {log})"
         )
 
@@ -332,10 +333,10 @@ def peer_jobs(
 
 def job_groups(jobs: Sequence[dict[str, Any]]) -> dict[str, list[dict[str, Any]]]:
     """The peer jobs in groups that run as separate processes at once: every MCE IRL job in
-    one, AIRL's jobs one process per pair (its runs dominate the time)."""
+    one, each AIRL run in its own (its runs dominate the time)."""
     groups: dict[str, list[dict[str, Any]]] = {}
     for j in jobs:
-        key = f"airl-{j['pair']}" if j["method"] == "imitation-airl" else "mce"
+        key = j["id"] if j["method"] == "imitation-airl" else "mce"
         groups.setdefault(key, []).append(j)
     return groups
 
