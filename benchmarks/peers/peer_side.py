@@ -153,11 +153,16 @@ def run_mce(job: dict[str, Any], problem: dict[str, Any]) -> dict[str, Any]:
     seconds = time.perf_counter() - t0
     # The gap of the last step (the one train() stopped on), by imitation's own measure.
     gap = float(np.max(np.abs(problem["state_occupancy"] - visitations)))
+    # The same gap for the discounted soft-optimal policy of the learned reward (untimed):
+    # what the expert's occupancy is matched against when the discount is honoured.
+    pi = mce_irl.mce_partition_fh(env, reward=reward, discount=problem["gamma"])[2]
+    _, occ = mce_irl.mce_occupancy_measures(env, pi=pi, discount=problem["gamma"])
     np.savez(job["out"], reward=reward)
     return {
         "seconds": seconds,
         "iterations": steps["n"],
         "linf_gap": gap,
+        "discounted_gap": float(np.max(np.abs(problem["state_occupancy"] - occ))),
         "reached_tol": bool(gap <= job["linf_eps"]),
         "stopped_early": bool(steps["n"] < job["max_iter"]),
     }

@@ -1,7 +1,7 @@
 """The centroid beside the field's own library: imitation's MCE IRL and AIRL as peers.
 
     make peers                                   # builds .venv-peers/ if missing, then runs this
-    .venv/bin/python benchmarks/peers/run.py     # 3 seeds, AIRL 10,000 environment steps a run
+    .venv/bin/python benchmarks/peers/run.py     # 3 seeds, AIRL 10,240 environment steps a run
     .venv/bin/python benchmarks/peers/run.py --quick   # 1 seed, AIRL 3,000 steps, results/quick/
 
 ``imitation`` 1.0.1 (HumanCompatibleAI) pins gymnasium 0.29 and stable-baselines3 2.2.1,
@@ -103,7 +103,7 @@ MCE = {"lr": 0.5, "linf_eps": 1e-3, "grad_l2_eps": 1e-4, "max_iter": 200}
 QUICK_MCE = MCE | {"max_iter": 20}
 #: imitation's AIRL: environment steps of PPO per run, and the rest of its settings.
 AIRL = {
-    "total_timesteps": 10_000,
+    "total_timesteps": 10_240,
     "n_envs": 4,
     "ppo_n_steps": 256,
     "ppo_batch_size": 64,
@@ -343,24 +343,28 @@ def job_groups(jobs: Sequence[dict[str, Any]]) -> dict[str, list[dict[str, Any]]
 
 def run_peer_side(python: Path, jobs: Sequence[dict[str, Any]], folder: Path) -> list[dict[str, Any]]:
     """Run ``peer_side.py`` on ``jobs`` in the peers venv, one process per group of
-    :func:`job_groups`, all at once (one thread each); return the records in job order."""
+    :func:`job_groups` (one thread each): the MCE IRL group alone, then every AIRL run at
+    once. Returns the records in job order."""
     # One BLAS thread (small problems, a shared machine); no tqdm bars from AIRL's rounds.
     threads = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     env = os.environ | threads | {"TQDM_DISABLE": "1"}
-    procs = []
-    for key, group in job_groups(jobs).items():
-        manifest, records = folder / f"jobs-{key}.json", folder / f"records-{key}.json"
-        write_text(manifest, json.dumps({"jobs": group}, indent=1))
-        records.unlink(missing_ok=True)
-        cmd = [str(python), str(HERE / "peer_side.py"), str(manifest), str(records)]
-        procs.append((cmd, records, subprocess.Popen(cmd, env=env)))
     out: list[dict[str, Any]] = []
     failed = []
-    for cmd, records, proc in procs:
-        if proc.wait() != 0 or not records.is_file():
-            failed.append(f"exit {proc.returncode}: {' '.join(cmd)}")
-        else:
-            out += json.loads(records.read_text())["records"]
+    groups = job_groups(jobs)
+    # MCE IRL first and alone (its times are compared with the library's), then the AIRL runs.
+    for wave in ([k for k in groups if k == "mce"], [k for k in groups if k != "mce"]):
+        procs = []
+        for key in wave:
+            manifest, records = folder / f"jobs-{key}.json", folder / f"records-{key}.json"
+            write_text(manifest, json.dumps({"jobs": groups[key]}, indent=1))
+            records.unlink(missing_ok=True)
+            cmd = [str(python), str(HERE / "peer_side.py"), str(manifest), str(records)]
+            procs.append((cmd, records, subprocess.Popen(cmd, env=env)))
+        for cmd, records, proc in procs:
+            if proc.wait() != 0 or not records.is_file():
+                failed.append(f"exit {proc.returncode}: {' '.join(cmd)}")
+            else:
+                out += json.loads(records.read_text())["records"]
     if failed:
         raise PeersError(f"the peer side failed ({'; '.join(failed)})")
     order = {j["id"]: i for i, j in enumerate(jobs)}
@@ -453,7 +457,9 @@ def render(
         "seed records its own demonstrations, and every method of a seed learns from the same "
         "ones). Wall time: the median over the seeds of each method's own fit (for the centroid "
         "also its plan in M'), every row measured in the same run on a shared, loaded 2-core "
-        "machine: read ratios, not absolute times.",
+        "machine: read ratios, not absolute times. The peer side runs imitation's MCE IRL "
+        "jobs in one process on their own, then every AIRL run in a process of its own, all at "
+        "once (one thread each): the AIRL times include that contention.",
         "",
         "Pairs: "
         + "; ".join(
@@ -499,20 +505,29 @@ def render(
             conv = sum(bool(r["reached_tol"]) for r in rs)
             iters = statistics.median(r["iterations"] for r in rs)
             gap = max(r["linf_gap"] for r in rs)
+            dgap = max(r.get("discounted_gap", float("nan")) for r in rs)
             diag.append(
                 [
                     m,
                     p,
                     f"{conv}/{len(rs)} reached L-inf <= {mce['linf_eps']:g}",
                     f"{iters:.0f} steps (median)",
-                    f"largest final gap {gap:.2g}",
+                    f"largest final gap {gap:.2g}; with the discount honoured {dgap:.2g}",
                 ]
             )
         a = agg.get(("imitation-airl-reward", p))
         if a is not None:
             rs = a["rows"]
             steps = statistics.median(r["timesteps"] for r in rs)
-            diag.append(["imitation-airl", p, f"{steps:,.0f} env steps", f"{len(rs)} seeds", "fixed budget"])
+            diag.append(
+                [
+                    "imitation-airl",
+                    p,
+                    f"{steps:,.0f} env steps (whole rounds of the {airl['total_timesteps']:,} asked)",
+                    f"{len(rs)} seeds",
+                    "fixed budget",
+                ]
+            )
     sections.append(
         (
             "Diagnostics",
@@ -522,14 +537,17 @@ def render(
             f"model's state occupancy at most {mce['linf_eps']:g}, or gradient L2 norm at most "
             f"{mce['grad_l2_eps']:g}) or after {mce['max_iter']:,} steps. The occupancies are "
             "imitation's: unnormalised, summed over the H + 1 time steps of the demonstrations' horizon. "
-            f"AIRL: {airl['total_timesteps']:,} environment steps of SB3 PPO per run ({airl['n_envs']} "
+            "The gap 'with the discount honoured' is that of the discounted soft-optimal policy of "
+            "the learned reward (as shipped, the training step measures the undiscounted one's). "
+            f"AIRL: a budget of {airl['total_timesteps']:,} environment steps of SB3 PPO per run "
+            f"(it trains in whole rounds of n_envs x n_steps steps; {airl['n_envs']} "
             f"environments, n_steps {airl['ppo_n_steps']}, batch {airl['ppo_batch_size']}, learning rate "
             f"{airl['ppo_learning_rate']:g}, entropy coefficient {airl['ppo_ent_coef']:g}), a "
             f"state-only shaped reward net, demo batch {airl['demo_batch_size']}, "
             f"{airl['n_disc_updates_per_round']} discriminator updates a round, one-hot observations.",
         )
     )
-    sections.append(("What the numbers say", "\n".join(prose(agg, pairs=pairs))))
+    sections.append(("What the numbers say", "\n".join(prose(agg, pairs=pairs, mce_tol=mce["linf_eps"]))))
     versions = ", ".join(f"{k} {v}" for k, v in venv.items() if k not in ("distributions", "install_seconds"))
     built = venv.get("install_seconds")
     sections.append(
@@ -548,7 +566,7 @@ def render(
     return sections
 
 
-def prose(agg: dict[tuple[str, str], dict[str, Any]], *, pairs: Sequence[str]) -> list[str]:
+def prose(agg: dict[tuple[str, str], dict[str, Any]], *, pairs: Sequence[str], mce_tol: float) -> list[str]:
     """Sentences generated from the numbers."""
     out = []
     for p in pairs:
@@ -573,7 +591,13 @@ def prose(agg: dict[tuple[str, str], dict[str, Any]], *, pairs: Sequence[str]) -
                 bits.append(f"{label} {_score_cell(a)} in {_time_cell(a)}")
         sh = agg.get(("imitation-mce-as-shipped", p))
         if sh is not None:
-            bits.append(f"imitation's MCE IRL as shipped {_score_cell(sh)} in {_time_cell(sh)}")
+            per = lambda a: ", ".join(f"{r['score']:.2f}" for r in sorted(a["rows"], key=lambda r: r["seed"]))  # noqa: E731
+            dg = max(r.get("discounted_gap", float("nan")) for r in sh["rows"])
+            bits.append(
+                f"imitation's MCE IRL as shipped {_score_cell(sh)} in {_time_cell(sh)} (per seed: as shipped "
+                f"{per(sh)}, patched {per(mce)}; by the discounted policy of its reward the shipped run's "
+                f"occupancy gap is up to {dg:.2g}, against the {mce_tol:g} it reports)"
+            )
         ar, ap = agg.get(("imitation-airl-reward", p)), agg.get(("imitation-airl-policy", p))
         if ar is not None and ap is not None:
             bits.append(
