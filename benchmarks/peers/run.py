@@ -523,7 +523,7 @@ def render(
                 [
                     "imitation-airl",
                     p,
-                    f"{steps:,.0f} env steps (whole rounds of the {airl['total_timesteps']:,} asked)",
+                    f"{steps:,.0f} env steps",
                     f"{len(rs)} seeds",
                     "fixed budget",
                 ]
@@ -538,7 +538,8 @@ def render(
             f"{mce['grad_l2_eps']:g}) or after {mce['max_iter']:,} steps. The occupancies are "
             "imitation's: unnormalised, summed over the H + 1 time steps of the demonstrations' horizon. "
             "The gap 'with the discount honoured' is that of the discounted soft-optimal policy of "
-            "the learned reward (as shipped, the training step measures the undiscounted one's). "
+            "the returned reward, one Adam step after the last gap imitation measured (as shipped, its "
+            "training step measures the undiscounted policy's). "
             f"AIRL: a budget of {airl['total_timesteps']:,} environment steps of SB3 PPO per run "
             f"(it trains in whole rounds of n_envs x n_steps steps; {airl['n_envs']} "
             f"environments, n_steps {airl['ppo_n_steps']}, batch {airl['ppo_batch_size']}, learning rate "
