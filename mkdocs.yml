@@ -73,6 +73,7 @@ nav:
       - Reliability: reliability.md
   - Results:
       - Transfer benchmark: transfer.md
+      - Your own transfer benchmark: own-benchmark.md
       - Benchmarks: benchmarks.md
       - Trust: trust.md
   - API reference:

@@ -1,0 +1,147 @@
+"""Scenario files: the TOML format round-trips every built-in scenario, and bad files are
+refused in one line that names the file and the field."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from centroid_gym.scenario_file import (
+    ScenarioFileError,
+    load_scenario,
+    scenario_from_dict,
+    scenario_from_toml,
+    scenario_to_dict,
+    scenario_to_toml,
+)
+from centroid_gym.scenarios import SCENARIOS
+
+GOOD = """
+name = "tiny"
+model = "opt"
+gamma = 0.9
+target_gammas = [0.9, 0.95]
+n_episodes = 5
+horizon = 20
+grid = [4, 4]
+directions = "frozenlake"
+
+[source]
+id = "FrozenLake-v1"
+[source.kwargs]
+is_slippery = false
+
+[target]
+id = "FrozenLake-v1"
+[target.kwargs]
+is_slippery = true
+success_rate = 0.6
+"""
+
+
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_every_builtin_round_trips(name: str) -> None:
+    """dump + load gives an equal Scenario, through TOML and through the JSON of a job;
+    writing the loaded one again gives the same text."""
+    sc = SCENARIOS[name]
+    text = scenario_to_toml(sc)
+    back = scenario_from_toml(text)
+    assert back == sc
+    assert scenario_to_toml(back) == text
+    assert scenario_from_dict(json.loads(json.dumps(scenario_to_dict(sc)))) == sc
+
+
+def test_a_file_gives_the_scenario_it_says(tmp_path: Path) -> None:
+    path = tmp_path / "tiny.toml"
+    path.write_text(GOOD)
+    sc = load_scenario(path)
+    assert (sc.name, sc.title, sc.model, sc.gamma, sc.target_gammas) == ("tiny", "tiny", "opt", 0.9, (0.9, 0.95))
+    assert (sc.n_episodes, sc.horizon, sc.grid, sc.budget, sc.target_start) == (5, 20, (4, 4), None, None)
+    assert sc.directions == ((0, -1), (1, 0), (0, 1), (-1, 0))
+    assert dict(sc.target.kwargs) == {"is_slippery": True, "success_rate": 0.6}
+    assert dict(sc.source.kwargs) == {"is_slippery": False}
+
+
+def _edit(text: str, old: str, new: str) -> str:
+    assert old in text
+    return text.replace(old, new, 1)
+
+
+BAD = {
+    "unknown field": (_edit(GOOD, "gamma = 0.9\n", "gama = 0.9\n"), "unknown field 'gama' (did you mean 'gamma'?)"),
+    "unknown env field": (_edit(GOOD, '[source]\nid = "FrozenLake-v1"', '[source]\nid = "FrozenLake-v1"\nkwarg = 1'),
+                          "unknown field 'source.kwarg'"),
+    "wrong type": (_edit(GOOD, "n_episodes = 5", 'n_episodes = "5"'),
+                   'n_episodes: expected an integer >= 1, got "5" (string)'),
+    "wrong type in an array": (_edit(GOOD, "[0.9, 0.95]", '[0.9, "0.95"]'),
+                               'target_gammas[1]: expected a number in [0, 1), got "0.95" (string)'),
+    "bad model": (_edit(GOOD, 'model = "opt"', 'model = "maxent"'),
+                  "model: expected one of 'opt', 'mce', 'birl', got \"maxent\" (string)"),
+    "missing required field": (_edit(GOOD, "horizon = 20\n", ""), "horizon: missing; expected required integer"),
+    "gamma out of range": (_edit(GOOD, "gamma = 0.9", "gamma = 1.0"),
+                           "gamma: expected a number in [0, 1), got 1.0 (number)"),
+    "target gamma out of range": (_edit(GOOD, "[0.9, 0.95]", "[0.9, 1.5]"), "target_gammas[1]: expected a number in [0, 1)"),
+    "nonexistent dataset": (_edit(GOOD, "grid = [4, 4]", 'grid = [4, 4]\nexpert_dataset = "nowhere/demos.npz"'),
+                            "expert_dataset: no such dataset file 'nowhere/demos.npz'"),
+    "a bool is no integer": (_edit(GOOD, "horizon = 20", "horizon = true"), "horizon: expected an integer >= 1, got true (bool)"),
+    "bad directions": (_edit(GOOD, '"frozenlake"', '"hex"'), "directions: expected one of 'grid', 'frozenlake'"),
+    "layout seed without minigrid": (_edit(GOOD, '[target]\nid = "FrozenLake-v1"', '[target]\nid = "FrozenLake-v1"\nlayout_seed = 3'),
+                                     "target.layout_seed: fixes the layout of a MiniGrid environment"),
+    "kwargs not a table": (_edit(GOOD, '[target]\nid = "FrozenLake-v1"\n[target.kwargs]\nis_slippery = true\nsuccess_rate = 0.6\n',
+                                 '[target]\nid = "FrozenLake-v1"\nkwargs = 3\n'), "target.kwargs: expected a table, got 3 (integer)"),
+    "not TOML": (_edit(GOOD, "gamma = 0.9", "gamma 0.9"), "not a valid TOML file"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD))
+def test_bad_files_give_one_line_naming_the_field(tmp_path: Path, case: str) -> None:
+    text, expected = BAD[case]
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ScenarioFileError) as info:
+        load_scenario(path, check_envs=False)
+    message = str(info.value)
+    assert "\n" not in message
+    assert message.startswith(f"{path}: ")
+    assert expected in message
+
+
+ENV_BAD = {
+    "unregistered id": (_edit(GOOD, '[target]\nid = "FrozenLake-v1"', '[target]\nid = "FrozenPond-v9"'),
+                        "target.id: 'FrozenPond-v9' is not a registered Gymnasium id"),
+    "option the env refuses": (_edit(GOOD, "success_rate = 0.6", "succes_rate = 0.6"),
+                               "target.kwargs: cannot make 'FrozenLake-v1' with these options"),
+    "different spaces": (_edit(GOOD, "[target.kwargs]", '[target.kwargs]\nmap_name = "8x8"'),
+                         "target: has 64 states and 4 actions where the source has 16 and 4"),
+    "start outside": (_edit(GOOD, "grid = [4, 4]", "grid = [4, 4]\ntarget_start = 16"),
+                      "target_start: expected a state in [0, 16), got 16"),
+    "grid of the wrong size": (_edit(GOOD, "grid = [4, 4]", "grid = [4, 5]"), "grid: expected [rows, cols] with rows * cols = 16"),
+    "minigrid unwrapped": (_edit(GOOD, '[target]\nid = "FrozenLake-v1"', '[target]\nid = "MiniGrid-DistShift1-v0"'),
+                           "target.minigrid: 'MiniGrid-DistShift1-v0' is a MiniGrid environment: set minigrid = true"),
+}
+
+
+@pytest.mark.parametrize("case", list(ENV_BAD))
+def test_files_that_do_not_fit_their_environments(tmp_path: Path, case: str) -> None:
+    text, expected = ENV_BAD[case]
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    load_scenario(path, check_envs=False)  # well-formed: only the environments say no
+    with pytest.raises(ScenarioFileError) as info:
+        load_scenario(path)
+    assert "\n" not in str(info.value)
+    assert expected in str(info.value)
+
+
+def test_unreadable_file_names_it(tmp_path: Path) -> None:
+    with pytest.raises(ScenarioFileError, match="missing.toml: cannot read the scenario file"):
+        load_scenario(tmp_path / "missing.toml")
+
+
+def test_none_cannot_be_written() -> None:
+    sc = SCENARIOS["taxi"]
+    bad = sc.with_options(target=sc.target.__class__("Taxi-v4", {"render_mode": None}))
+    with pytest.raises(ValueError, match=r"target.kwargs.render_mode: None cannot be written"):
+        scenario_to_toml(bad)
