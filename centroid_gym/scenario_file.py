@@ -165,7 +165,7 @@ class _Checker:
                 close = difflib.get_close_matches(str(key), list(allowed), n=1)
                 hint = f" (did you mean {close[0]!r}?)" if close else ""
                 raise self.fail(
-                    None, f"unknown field {prefix}{key!r}{hint}; the fields are {', '.join(allowed)}"
+                    None, f"unknown field {prefix + str(key)!r}{hint}; the fields are {', '.join(allowed)}"
                 )
 
     def required(self, data: Mapping[str, Any], key: str, prefix: str = "") -> Any:

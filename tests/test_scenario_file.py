@@ -118,7 +118,7 @@ ENV_BAD = {
     "start outside": (_edit(GOOD, "grid = [4, 4]", "grid = [4, 4]\ntarget_start = 16"),
                       "target_start: expected a state in [0, 16), got 16"),
     "grid of the wrong size": (_edit(GOOD, "grid = [4, 4]", "grid = [4, 5]"), "grid: expected [rows, cols] with rows * cols = 16"),
-    "minigrid unwrapped": (_edit(GOOD, '[target]\nid = "FrozenLake-v1"', '[target]\nid = "MiniGrid-DistShift1-v0"'),
+    "minigrid unwrapped": (GOOD.split("[target]")[0] + '[target]\nid = "MiniGrid-DistShift1-v0"\n',
                            "target.minigrid: 'MiniGrid-DistShift1-v0' is a MiniGrid environment: set minigrid = true"),
 }
 
