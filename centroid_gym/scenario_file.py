@@ -445,8 +445,9 @@ def check_scenario_envs(scenario: Scenario, *, origin: str = "<scenario>") -> No
     if scenario.grid is not None and scenario.grid[0] * scenario.grid[1] != S:
         raise c.expect("grid", f"[rows, cols] with rows * cols = {S} (the number of states)",
                        list(scenario.grid))
-    if len(scenario.directions) != A:
-        raise c.fail("directions", f"expected one [d_row, d_col] per action ({A}), got {len(scenario.directions)}")
+    if scenario.grid is not None and len(scenario.directions) != A:  # drawn only with a grid
+        n = len(scenario.directions)
+        raise c.fail("directions", f"expected one [d_row, d_col] per action ({A}), got {n}")
     ref = getattr(scenario, "expert_dataset", None)
     if ref is not None:
         try:
@@ -466,10 +467,9 @@ def check_scenario_envs(scenario: Scenario, *, origin: str = "<scenario>") -> No
 def _env_sizes(c: _Checker, config: EnvConfig, field: str) -> tuple[int, int]:
     import warnings
 
+    import centroid_envs  # noqa: F401  (registers the centroid_gym/ ids)
     import gymnasium as gym
     from gymnasium import spaces
-
-    import centroid_envs  # noqa: F401  (registers the centroid_gym/ ids)
 
     try:
         gym.spec(config.id)
@@ -488,8 +488,12 @@ def _env_sizes(c: _Checker, config: EnvConfig, field: str) -> tuple[int, int]:
 
         is_minigrid = isinstance(env.unwrapped, MiniGridEnv)
         if is_minigrid != config.minigrid:
-            raise c.fail(f"{field}.minigrid", f"{config.id!r} is a MiniGrid environment: set minigrid = true"
-                         if is_minigrid else f"minigrid = true needs a MiniGrid environment, got {config.id!r}")
+            why = (
+                f"{config.id!r} is a MiniGrid environment: set minigrid = true"
+                if is_minigrid
+                else f"minigrid = true needs a MiniGrid environment, got {config.id!r}"
+            )
+            raise c.fail(f"{field}.minigrid", why)
         if config.minigrid:
             from centroid_envs import MiniGridTabular
 
@@ -543,7 +547,8 @@ def _plain(value: Any, field: str) -> Any:
     if isinstance(value, np.generic):
         value = value.item()
     if value is None:
-        raise ValueError(f"{field}: None cannot be written to a scenario file (TOML has no null): leave it out")
+        raise ValueError(f"{field}: None cannot be written to a scenario file (TOML has no null): "
+                         "leave it out")
     if isinstance(value, bool | int | float | str):
         return value
     if isinstance(value, list | tuple | np.ndarray):
