@@ -26,6 +26,7 @@ the block between the transfer-summary markers in README.md and docs/transfer.md
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import sys
 import time
@@ -40,11 +41,18 @@ from centroid_gym.experiments import (
     SCENARIOS,
     SLIP_SCENARIOS,
     SLIP_SWEEP,
+    Scenario,
+    ScenarioFileError,
     apply_references,
+    load_scenario,
     markdown_table,
     plot_run,
     run_from_job,
     run_job,
+    scenario_from_dict,
+    scenario_methods,
+    scenario_to_dict,
+    scenario_to_toml,
     summarize,
 )
 from centroid_gym.experiments.sweep import add_sweep_arguments, run_sweep, sweep_options
@@ -91,6 +99,44 @@ PANELS = {
     "mce-reversed": ("mimic", "centroid", "centroid-exact"),
 }
 DEFAULT_PANELS = ("mimic", "centroid")
+#: Every scenario this run knows by name: the built-in ones, and those of --scenario-file.
+CATALOG: dict[str, Scenario] = dict(SCENARIOS)
+#: The names of the scenarios read from files (their jobs carry the whole scenario).
+FROM_FILES: set[str] = set()
+
+
+def add_scenarios(scenarios: Sequence[Scenario]) -> list[str]:
+    """Add scenarios read from files to :data:`CATALOG`; return their names. A name taken by a
+    built-in scenario or another file is refused (the tables and files are named by it)."""
+    names: list[str] = []
+    for sc in scenarios:
+        if sc.name in SCENARIOS or sc.name in names:
+            what = "a built-in scenario" if sc.name in SCENARIOS else "another scenario file"
+            raise ValueError(f"scenario name {sc.name!r} is already used by {what}: rename it in its file")
+        CATALOG[sc.name] = sc
+        FROM_FILES.add(sc.name)
+        names.append(sc.name)
+    return names
+
+
+def _spec(name: str) -> dict[str, Any]:
+    """What a job of a file scenario carries: the scenario itself, and the checksum of its
+    expert dataset (so that resumed records of another dataset are not reused)."""
+    if name not in FROM_FILES:
+        return {}
+    sc = CATALOG[name]
+    extra: dict[str, Any] = {"spec": scenario_to_dict(sc)}
+    if sc.expert_dataset is not None and Path(sc.expert_dataset).is_file():
+        extra["dataset_sha256"] = hashlib.sha256(Path(sc.expert_dataset).read_bytes()).hexdigest()
+    return extra
+
+
+def _panel_methods(name: str) -> tuple[str, ...]:
+    """The methods drawn in the panels of ``name``: those of :data:`PANELS` that it ran."""
+    sc = CATALOG[name]
+    ran = [m.name for m in scenario_methods(sc)]
+    wanted = PANELS.get(name, DEFAULT_PANELS)
+    return tuple(m for m in wanted if (f"centroid-{sc.model}" if m == "centroid" else m) in ran)
 
 
 def make_jobs(names: Sequence[str], seeds: Sequence[int], *, quick: bool) -> list[dict[str, Any]]:
@@ -98,16 +144,18 @@ def make_jobs(names: Sequence[str], seeds: Sequence[int], *, quick: bool) -> lis
     draws = QUICK_DRAWS if quick else DRAWS
     jobs: list[dict[str, Any]] = []
     for name in names:
-        for g in SCENARIOS[name].target_gammas:
+        for g in CATALOG[name].target_gammas:
             extra = {} if quick else SLOW_DRAWS.get(name, {})
             jobs.append(
-                {"kind": "reference", "scenario": name, "target_gamma": g, "seed": 0, **draws, **extra}
+                {"kind": "reference", "scenario": name, "target_gamma": g, "seed": 0, **draws, **extra,
+                 **_spec(name)}
             )
     for name in names:
         budget = (QUICK_BUDGET if quick else BASELINE_BUDGET) | SLOW_BASELINES.get(name, {})
         for seed in seeds:
-            keep = seed == seeds[0] and SCENARIOS[name].grid is not None
-            jobs.append({"kind": "run", "scenario": name, "seed": seed, "policies": keep, **budget})
+            keep = seed == seeds[0] and CATALOG[name].grid is not None
+            jobs.append({"kind": "run", "scenario": name, "seed": seed, "policies": keep, **budget,
+                         **_spec(name)})
     return jobs
 
 
@@ -133,7 +181,13 @@ def _num(x: float, digits: int = 2) -> str:
     return f"{x:.{digits}f}".replace("-0." + "0" * digits, "0." + "0" * digits)
 
 
+#: Marks a summary cell scored by the target environment's reward (an expert from a dataset).
+DAGGER = "\N{DAGGER}"
+
+
 def _cell(row: dict[str, Any] | None, key: str = "suboptimality") -> str:
+    if row is not None and key == "suboptimality" and row.get("expert") == "dataset":
+        return _cell(row, "env_suboptimality") + " " + DAGGER  # no true reward: the env's own
     if row is None or not np.isfinite(row[key]):
         return "n/a"
     return f"{_num(row[key])} ± {row[key + '_se']:.2f}"
@@ -170,14 +224,16 @@ def summary_text(results: list[dict], *, figures: str, budget: dict[str, int] = 
         "|" + "---|" * (len(SUMMARY) + 4),
     ]
     wins, losses, ties, exact_best, estimation, breakers = [], [], [], 0, [], []
+    datasets: list[tuple[str, float]] = []
     n_groups = 0
     for name in scen:
-        sc = SCENARIOS[name]
+        sc = CATALOG[name]
         for g in sc.target_gammas:
             own = idx.get((name, g, f"centroid-{sc.model}"))
             if own is None:
                 continue
-            n_groups += 1
+            if sc.expert_dataset is not None:
+                datasets.append((name, g))
             cells = []
             subs = {}
             for m in SUMMARY:
@@ -205,6 +261,7 @@ def summary_text(results: list[dict], *, figures: str, budget: dict[str, int] = 
                     f"{_num(best_other['expected_suboptimality'], 3)} "
                     f"({best_other['method']}) [{ex['expected_suboptimality_draws']:.3f}]"
                 )
+                n_groups += 1
                 if ex["expected_suboptimality"] <= best_other["expected_suboptimality"] + 1e-12:
                     exact_best += 1
             lines.append(f"| {name} | {g:g} | {sc.n_episodes} | " + " | ".join(cells) + f" | {prior} |")
@@ -275,7 +332,7 @@ def summary_text(results: list[dict], *, figures: str, budget: dict[str, int] = 
     if sweep:
         pts = []
         for n in sweep:
-            r = idx.get((n, SCENARIOS[n].target_gammas[0], "centroid-opt"))
+            r = idx.get((n, CATALOG[n].target_gammas[0], "centroid-opt"))
             if r is not None:
                 pts.append(f"{SLIP_SWEEP[SLIP_SCENARIOS.index(n)]:.2f}: {r['suboptimality']:.2f}")
         text.append(
@@ -287,30 +344,57 @@ def summary_text(results: list[dict], *, figures: str, budget: dict[str, int] = 
         )
     me_dec = sorted(n for n, c in conv.items() if c.get("maxent_policy_change", 0) > 0.01)
     pw_dec = sorted(n for n, c in conv.items() if c.get("policy_walk_policy_change", 0) > 0.01)
-    text.append(
-        f"- **Budgets of the slow baselines** (MaxEnt {budget['maxent_iter']} gradient steps, "
-        f"PolicyWalk {budget['policy_walk_samples']} samples; see the convergence table of "
-        f"the full results): MaxEnt's reward still changed by more than {MAXENT_TOL:g} (relative) over "
-        f"the last half of its steps in {len(me_bad)} of {len(conv)} scenarios, and PolicyWalk's "
-        f"posterior mean moved by more than {POLICY_WALK_TOL:g} between chains of half and full length "
-        f"in {len(pw_bad)} of {len(conv)}: "
-        + (
-            "they did **not converge**, and their rows are what these budgets give. "
-            if me_bad or pw_bad
-            else "all converged. "
+    conv = {n: c for n, c in conv.items() if c}  # scenarios that ran MaxEnt or PolicyWalk
+    if conv:
+        text.append(
+            f"- **Budgets of the slow baselines** (MaxEnt {budget['maxent_iter']} gradient steps, "
+            f"PolicyWalk {budget['policy_walk_samples']} samples; see the convergence table of "
+            f"the full results): MaxEnt's reward still changed by more than {MAXENT_TOL:g} (relative) over "
+            f"the last half of its steps in {len(me_bad)} of {len(conv)} scenarios, and PolicyWalk's "
+            f"posterior mean moved by more than {POLICY_WALK_TOL:g} between chains of half and full length "
+            f"in {len(pw_bad)} of {len(conv)}: "
+            + (
+                "they did **not converge**, and their rows are what these budgets give. "
+                if me_bad or pw_bad
+                else "all converged. "
+            )
+            + f"What they do in M' changed over the last half of the budget (total variation of the "
+            f"occupancies above 0.01) in {len(me_dec)} scenarios for MaxEnt"
+            + (f" ({', '.join(me_dec)})" if me_dec else "")
+            + f" and {len(pw_dec)} for PolicyWalk."
         )
-        + f"What they do in M' changed over the last half of the budget (total variation of the "
-        f"occupancies above 0.01) in {len(me_dec)} scenarios for MaxEnt"
-        + (f" ({', '.join(me_dec)})" if me_dec else "")
-        + f" and {len(pw_dec)} for PolicyWalk."
-    )
+    if datasets:
+        rows_d = []
+        for name, g in datasets:
+            sc = CATALOG[name]
+            own = idx[(name, g, f"centroid-{sc.model}")]
+            others = [r for (n2, g2, m), r in idx.items()
+                      if n2 == name and g2 == g and m != "oracle" and not m.startswith("centroid")
+                      and r["violation"] <= 1e-9 and np.isfinite(r["expected_suboptimality"])]
+            best = min(others, key=lambda r: r["expected_suboptimality"]) if others else None
+            rows_d.append(
+                f"`{name}` ({G} {g:g}): E regret (prior) centroid {_num(own['expected_suboptimality'], 3)}"
+                + (f", best other {best['method']} {_num(best['expected_suboptimality'], 3)}" if best else "")
+                + f"; target env reward: centroid {_cell(own, 'env_suboptimality')}"
+            )
+        text.append(
+            f"- **Experts from datasets** ({len(datasets)} rows, {DAGGER} in the table): there is no true "
+            "reward, so these rows are left out of the wins and losses; they are scored by the prior "
+            "criterion over the feasible set of the dataset's empirical policy (on the states it visits) "
+            "and by the target environment's own reward: " + "; ".join(rows_d) + "."
+        )
+    names = set(scen)
+    figs = [
+        ("slip sweep", "transfer_slip_sweep.png", bool(sweep)),
+        ("authors' setup, OPT", "transfer_panels_authors-opt.png", "authors-opt" in names),
+        ("authors' setup, BIRL", "transfer_panels_authors-birl.png", "authors-birl" in names),
+        *((name, f"transfer_panels_{name}.png", CATALOG[name].grid is not None)
+          for name in scen if name in FROM_FILES),
+    ]
+    for label, fname, shown in figs:
+        if shown:
+            text += ["", f"![{label}]({figures}{fname})"]
     text += [
-        "",
-        f"![slip sweep]({figures}transfer_slip_sweep.png)",
-        "",
-        f"![authors' setup, OPT]({figures}transfer_panels_authors-opt.png)",
-        "",
-        f"![authors' setup, BIRL]({figures}transfer_panels_authors-birl.png)",
         "",
         f"Full table with every metric and standard error: [transfer.md]({figures}transfer.md).",
     ]
@@ -365,13 +449,18 @@ def report(
         "",
     ]
     for name in names:
-        sc = SCENARIOS[name]
+        sc = CATALOG[name]
         lines.append(
             f"- `{name}`: {sc.title}. Model {sc.model.upper()}"
             + (f" (temperature {sc.temperature:g})" if sc.model != "opt" else "")
             + f", gamma {sc.gamma:g}, gamma' {', '.join(f'{g:g}' for g in sc.target_gammas)}, "
             f"N = {sc.n_episodes}, H = {sc.horizon}"
             + (", hard constraint (budget 0)" if sc.budget == 0 else "")
+            + (
+                f", expert from the dataset `{Path(sc.expert_dataset).name}` (no true reward)"
+                if sc.expert_dataset is not None
+                else ""
+            )
             + f".{' ' + sc.note if sc.note else ''}"
         )
     lines += [
@@ -414,12 +503,14 @@ def report(
         c = conv.get(name, {})
         if not c:
             continue
+        nan = float("nan")
+        me, pw = c.get("maxent_change", nan), c.get("policy_walk_change", nan)
         lines.append(
-            f"| {name} | {c['maxent_change']:.3f} | {c['maxent_gap']:.4f} | "
-            f"{c.get('maxent_policy_change', float('nan')):.3f} | "
-            f"{'yes' if c['maxent_change'] <= MAXENT_TOL else 'no'} | {c['policy_walk_change']:.3f} | "
-            f"{c['policy_walk_ess_median']:.1f} | {c.get('policy_walk_policy_change', float('nan')):.3f} | "
-            f"{'yes' if c['policy_walk_change'] <= POLICY_WALK_TOL else 'no'} |"
+            f"| {name} | {me:.3f} | {c.get('maxent_gap', nan):.4f} | "
+            f"{c.get('maxent_policy_change', nan):.3f} | "
+            f"{'yes' if me <= MAXENT_TOL else 'no' if me > MAXENT_TOL else 'not run'} | {pw:.3f} | "
+            f"{c.get('policy_walk_ess_median', nan):.1f} | {c.get('policy_walk_policy_change', nan):.3f} | "
+            f"{'yes' if pw <= POLICY_WALK_TOL else 'no' if pw > POLICY_WALK_TOL else 'not run'} |"
         )
     if failed:
         lines += ["", "## Failed jobs", "", *(f"- {line}" for line in failed)]
@@ -452,7 +543,7 @@ def report(
         errors: dict[str, dict[str, float]] = {}
         broken: set[tuple[str, str]] = set()
         for r in rows:
-            own = f"centroid-{SCENARIOS[r['scenario']].model}"
+            own = f"centroid-{CATALOG[r['scenario']].model}"
             estimated = r["method"] in ("centroid-opt", "centroid-mce", "centroid-birl")
             if (
                 r["scenario"] in SLIP_SCENARIOS
@@ -462,8 +553,11 @@ def report(
                 continue
             m = "centroid" if r["method"] == own else r["method"]
             group = "{} ({} {:g})".format(r["scenario"], G, r["gamma'"])
-            values.setdefault(group, {})[m] = float(r[key])
-            errors.setdefault(group, {})[m] = r[key + "_se"]
+            k = key
+            if key == "suboptimality" and r.get("expert") == "dataset":
+                k, group = "env_suboptimality", group + " [target env r]"  # no true reward
+            values.setdefault(group, {})[m] = float(r[k])
+            errors.setdefault(group, {})[m] = r[k + "_se"]
             if r["violation"] > 1e-9:
                 broken.add((group, m))
         if values:
@@ -482,7 +576,7 @@ def report(
         qs = [SLIP_SWEEP[SLIP_SCENARIOS.index(n)] for n in sweep]
         curves = {}
         for m in ("centroid-opt", "mimic", "bc", "best-case", "maxent", "policy-walk"):
-            ys = [idx[(n, SCENARIOS[n].target_gammas[0], m)] for n in sweep]
+            ys = [idx[(n, CATALOG[n].target_gammas[0], m)] for n in sweep]
             curves[m] = (qs, [y["suboptimality"] for y in ys], [y["suboptimality_se"] for y in ys])
         curves["uniform policy"] = (qs, [1.0] * len(qs))
         plot_curves(
@@ -501,8 +595,8 @@ def report(
         name = res["scenario"]
         if name in SLIP_SCENARIOS and name not in (SLIP_SCENARIOS[0], SLIP_SCENARIOS[-1]):
             continue
-        run = run_from_job(res)
-        plot_run(run, out / f"transfer_panels_{name}{sfx}.png", methods=PANELS.get(name, DEFAULT_PANELS))
+        run = run_from_job(res, CATALOG[name])
+        plot_run(run, out / f"transfer_panels_{name}{sfx}.png", methods=_panel_methods(name))
     return table
 
 
@@ -565,8 +659,15 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="2 seeds, a few small scenarios")
     parser.add_argument("--seeds", type=int, default=None, help="number of seeds (default 5, quick 2)")
-    parser.add_argument("--scenarios", nargs="+", choices=list(SCENARIOS), default=None)
-    parser.add_argument("--out", default=str(RESULTS), help="results folder")
+    parser.add_argument("--scenarios", nargs="+", choices=list(SCENARIOS), default=None,
+                        help="built-in scenarios to run (default: all, --quick a few; with --scenario-file: "
+                             "none)")
+    parser.add_argument("--scenario-file", action="append", default=[], metavar="FILE",
+                        help="a scenario file (TOML) to run, repeatable; with --scenarios, both run")
+    parser.add_argument("--print-scenario", default=None, choices=list(SCENARIOS), metavar="NAME",
+                        help="print the built-in scenario NAME as a scenario file (a template) and exit")
+    parser.add_argument("--out", default=None,
+                        help="results folder (default benchmarks/results; required with --scenario-file)")
     parser.add_argument("--save-jobs", default=None, help="also write the job results (with policies) here")
     parser.add_argument("--out-jobs", default=None, help="folder of per-job records: a rerun resumes")
     add_sweep_arguments(parser)
@@ -574,17 +675,33 @@ def main(argv: list[str] | None = None) -> int:
         "--from-jobs", default=None, help="aggregate the job results of an earlier --save-jobs (no runs)"
     )
     args = parser.parse_args(argv)
-    names = list(args.scenarios or (QUICK if args.quick else SCENARIOS))
+    if args.print_scenario:
+        sys.stdout.write(scenario_to_toml(SCENARIOS[args.print_scenario]))
+        return 0
+    try:
+        own = add_scenarios([load_scenario(f) for f in args.scenario_file])
+    except (ScenarioFileError, ValueError) as exc:
+        parser.error(str(exc))
+    if own:
+        names = [*(args.scenarios or ()), *own]
+    else:
+        names = list(args.scenarios or (QUICK if args.quick else SCENARIOS))
     seeds = list(range(args.seeds or (2 if args.quick else 5)))
     if len(seeds) < 2:
         parser.error("--seeds must be at least 2 (standard errors over seeds)")
-    out = Path(args.out)
+    out = Path(args.out) if args.out is not None else RESULTS
+    if own and out.resolve().is_relative_to(RESULTS.resolve()):
+        # The committed results are the built-in run's: a run of your own goes elsewhere.
+        parser.error(f"--out: give a folder of your own for scenario files, not the committed results "
+                     f"folder {RESULTS}")
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     if args.from_jobs:
         with open(args.from_jobs) as fh:
             saved = json.load(fh)
         results, seconds, failed = saved["results"], saved["seconds"], saved.get("failed", [])
+        add_scenarios([scenario_from_dict(spec, origin=f"{args.from_jobs} ({name})")
+                       for name, spec in saved.get("specs", {}).items() if name not in CATALOG])
         names = list(dict.fromkeys(r["scenario"] for r in results))
     else:
         jobs = make_jobs(names, seeds, quick=args.quick)
@@ -592,7 +709,9 @@ def main(argv: list[str] | None = None) -> int:
         seconds = time.perf_counter() - t0
         if args.save_jobs:
             with atomic_open(Path(args.save_jobs), "w") as fh:
-                json.dump({"results": results, "seconds": seconds, "failed": failed}, fh)
+                specs = {n: scenario_to_dict(CATALOG[n]) for n in names if n in FROM_FILES}
+                json.dump({"results": results, "seconds": seconds, "failed": failed}
+                          | ({"specs": specs} if specs else {}), fh)
     table = report(results, names, quick=args.quick, failed=failed, out=out)
     times = summarize(apply_references(results))
     with atomic_open(out / f"transfer_times{'_quick' if args.quick else ''}.md", "w") as fh:

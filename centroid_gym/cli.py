@@ -519,7 +519,48 @@ def _writable_folder(folder: Path) -> None:
         raise CLIError(f"--out {str(folder)!r} is not a writable folder: {exc.strerror or exc}") from None
 
 
+def _own_scenarios(args: argparse.Namespace, folder: Path) -> list[str]:
+    """The options of ``bench transfer`` for scenarios of the user's own (files, a choice of
+    built-in names, seeds), checked here so that a bad file is refused before anything runs."""
+    from centroid_gym.experiments.scenario_file import load_scenario
+
+    given = [f"--{k.replace('_', '-')}" for k in ("scenario_file", "scenario", "seeds") if getattr(args, k)]
+    if given and args.name != "transfer":
+        raise CLIError(f"{' and '.join(given)} is for the transfer benchmark, got {args.name!r}")
+    names = set()
+    for path in args.scenario_file:
+        sc = load_scenario(path)  # a ScenarioFileError: one line naming the file and the field
+        if sc.name in names or sc.name in (args.scenario or ()):
+            raise CLIError(f"--scenario-file {path}: the scenario name {sc.name!r} is used twice")
+        names.add(sc.name)
+    if args.scenario_file:
+        results = (folder / "results").resolve()
+        if args.out is None:
+            raise CLIError("--scenario-file needs --out DIR, a results folder of your own")
+        out = Path(args.out).resolve()
+        if out == results or out.is_relative_to(results):
+            raise CLIError(f"--out {args.out!r} is inside the committed results folder {results}: the "
+                           "scenarios of files write to a folder of your own")
+    cmd = [arg for path in args.scenario_file for arg in ("--scenario-file", str(Path(path).resolve()))]
+    if args.scenario:
+        cmd += ["--scenarios", *args.scenario]
+    if args.seeds:
+        cmd += ["--seeds", str(args.seeds)]
+    return cmd
+
+
 def _bench(args: argparse.Namespace) -> int:
+    if args.print_scenario:
+        from centroid_gym.experiments.scenario_file import scenario_to_toml
+        from centroid_gym.experiments.scenarios import get_scenario
+
+        others = [f"--{k.replace('_', '-')}" for k in ("quick", "out", "scenario_file", "scenario", "seeds",
+                                                      "backend", "address", "workers") if getattr(args, k)]
+        if args.name != "transfer" or others:
+            raise CLIError("--print-scenario NAME prints a scenario file and runs nothing: use it alone, "
+                           "with `bench transfer`")
+        sys.stdout.write(scenario_to_toml(get_scenario(args.print_scenario)))
+        return 0
     given = [f"--{flag}" for flag in ("backend", "address", "workers") if getattr(args, flag) is not None]
     if given and args.name not in SWEEP_BENCHMARKS:  # the script would refuse them after starting
         raise CLIError(
@@ -530,11 +571,12 @@ def _bench(args: argparse.Namespace) -> int:
     script = folder / f"{args.name.replace('-', '_')}.py"
     if not script.is_file():
         raise CLIError(f"benchmark script {script} is missing from the source tree")
+    own = _own_scenarios(args, folder)
     # A quick run never writes over the committed full results.
     out = Path(args.out) if args.out else folder / "results" / ("quick" if args.quick else "")
     out = out.resolve()
     _writable_folder(out)
-    cmd = [sys.executable, str(script), *(["--quick"] if args.quick else []), "--out", str(out)]
+    cmd = [sys.executable, str(script), *(["--quick"] if args.quick else []), "--out", str(out), *own]
     # Passed on only when given: the scripts on the sweep runner accept them.
     for flag in ("backend", "address", "workers"):
         if (value := getattr(args, flag)) is not None:
@@ -730,6 +772,16 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--address", default=None,
                    help="Ray cluster: 'auto' or ray://HOST:PORT (default: start a local Ray)")
     p.add_argument("--workers", type=_positive_int, default=None, help="jobs running at a time")
+    p.add_argument("--scenario-file", action="append", default=[], metavar="FILE",
+                   help="transfer: run the scenario of this file (TOML; repeatable, needs --out)")
+    p.add_argument("--scenario", action="append", choices=list(SCENARIOS), default=None, metavar="NAME",
+                   help="transfer: run this built-in scenario (repeatable; default: all of them, or none "
+                        "with --scenario-file)")
+    p.add_argument("--seeds", type=_int_at_least(2), default=None,
+                   help="transfer: number of seeds (default 5, with --quick 2)")
+    p.add_argument("--print-scenario", choices=list(SCENARIOS), default=None, metavar="NAME",
+                   help="transfer: print the built-in scenario NAME as a scenario file, to start one of "
+                        "your own from, and run nothing")
     p.set_defaults(func=_bench)
 
     p = command("demo", "the built-in scenario 1 end to end (under a minute)",

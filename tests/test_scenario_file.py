@@ -10,22 +10,22 @@ from pathlib import Path
 import pytest
 
 from centroid_gym.cli import main
-from centroid_gym.scenario_file import (
-    ScenarioFileError,
-    load_scenario,
-    scenario_from_dict,
-    scenario_from_toml,
-    scenario_to_dict,
-    scenario_to_toml,
-)
-from centroid_gym.scenarios import (
+from centroid_gym.experiments import (
     DATASET_FOOTNOTE,
+    FIELDS,
     NO_TRUE_REWARD,
     SCENARIOS,
+    Scenario,
+    ScenarioFileError,
     apply_references,
+    load_scenario,
     markdown_table,
     run_job,
+    scenario_from_dict,
+    scenario_from_toml,
     scenario_methods,
+    scenario_to_dict,
+    scenario_to_toml,
     summarize,
 )
 
@@ -62,6 +62,10 @@ def test_every_builtin_round_trips(name: str) -> None:
     assert back == sc
     assert scenario_to_toml(back) == text
     assert scenario_from_dict(json.loads(json.dumps(scenario_to_dict(sc)))) == sc
+
+
+def test_the_format_has_a_field_for_every_field_of_a_scenario() -> None:
+    assert set(FIELDS) == {"format"} | set(Scenario.__dataclass_fields__)
 
 
 def test_a_file_gives_the_scenario_it_says(tmp_path: Path) -> None:

@@ -2,13 +2,16 @@
 
 * :mod:`~centroid_gym.experiments.scenarios`: the transfer scenarios (data) and the
   models made from them;
+* :mod:`~centroid_gym.experiments.scenario_file`: scenarios as TOML files, read, checked
+  and written;
 * :mod:`~centroid_gym.experiments.methods`: the registry of methods, the one place a
   new baseline is added;
 * :mod:`~centroid_gym.experiments.run`: one seed of a scenario, or one JSON job;
 * :mod:`~centroid_gym.experiments.sweep`: the runner of independent jobs (serial or Ray);
 * :mod:`~centroid_gym.experiments.report`: summaries, tables, figures, results files.
 
-Imports flow one way: scenarios <- methods <- run <- report, and sweep stands alone. The
+Imports flow one way: scenarios <- methods <- scenario_file <- run <- report, and sweep
+stands alone. The
 library below (``centroid_gym.*``) never imports this package. Every public name of the
 modules is importable from here; a module loads when one of its names is first used.
 """
@@ -26,7 +29,11 @@ _EXPORTS = {
         "SLIP_SWEEP",
         "EnvConfig",
         "Scenario",
+        "dataset_expert",
+        "expert_demonstrations",
+        "expert_support",
         "get_scenario",
+        "load_expert_dataset",
         "make_env",
         "source_model",
         "target_model",
@@ -40,9 +47,11 @@ _EXPORTS = {
         "apply_references",
         "expert_panel_inputs",
         "prior_reference",
+        "job_scenario",
         "run_from_job",
         "run_job",
         "run_scenario",
+        "scenario_methods",
     ),
     "sweep": (
         "BACKENDS",
@@ -54,7 +63,20 @@ _EXPORTS = {
         "run_sweep",
         "sweep_options",
     ),
+    "scenario_file": (
+        "FIELDS",
+        "ScenarioFileError",
+        "check_scenario_envs",
+        "dump_scenario",
+        "load_scenario",
+        "scenario_from_dict",
+        "scenario_from_toml",
+        "scenario_to_dict",
+        "scenario_to_toml",
+    ),
     "report": (
+        "DATASET_FOOTNOTE",
+        "NO_TRUE_REWARD",
         "fmt_number",
         "markdown_table",
         "plot_run",

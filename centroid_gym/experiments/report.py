@@ -25,6 +25,8 @@ from centroid_gym.planning import occupancy
 from centroid_gym.plotting import PolicyPanel, plot_policy_panels
 
 __all__ = [
+    "DATASET_FOOTNOTE",
+    "NO_TRUE_REWARD",
     "fmt_number",
     "markdown_table",
     "plot_run",
@@ -63,6 +65,7 @@ def save_figure(fig: Any, path: str | os.PathLike[str], *, dpi: int = 110, **opt
 #: Columns of :func:`summarize`: ``(MethodResult attribute, table header)``.
 _METRICS = (
     ("suboptimality", "subopt. (true r)"),
+    ("env_suboptimality", "subopt. (target env r)"),
     ("expected_suboptimality", "E regret (paper prior)"),
     ("hypercube_suboptimality", "E subopt. (hypercube)"),
     ("occupancy_l1", "L1 to d_E"),
@@ -78,8 +81,14 @@ def _rows_of(runs: Sequence[ScenarioRun | Mapping[str, Any]]) -> list[dict[str, 
             for r in run.results:
                 row = {k: getattr(r, k) for k in RESULT_FIELDS}
                 rows.append(row | {"scenario": run.scenario.name, "n_episodes": run.scenario.n_episodes})
+                if run.scenario.expert_dataset is not None:
+                    rows[-1]["expert"] = "dataset"
         else:
             rows.append(dict(run))
+    for row in rows:
+        if row.get("expert") == "dataset":
+            # No true reward: what was measured is the target environment's own reward.
+            row["env_suboptimality"], row["suboptimality"] = row["suboptimality"], None
     return rows
 
 
@@ -88,7 +97,10 @@ def summarize(runs: Sequence[ScenarioRun | Mapping[str, Any]]) -> list[dict[str,
     metric, one row per (scenario, target discount, method), in the order the runs list
     them. ``runs``: :class:`ScenarioRun` objects or the flat rows of
     :func:`apply_references`. The prior criterion also gets ``expected_suboptimality_draws``,
-    the mean over seeds of its standard error from the normalisation's draws."""
+    the mean over seeds of its standard error from the normalisation's draws. A scenario
+    whose expert is a dataset has no true reward: its rows say so (``"expert": "dataset"``),
+    their ``suboptimality`` is ``nan`` and ``env_suboptimality`` holds the score under the
+    target environment's own reward (``nan`` for the other scenarios, where the two are one)."""
     groups: dict[tuple[str, float, str], list[dict[str, Any]]] = {}
     for row in _rows_of(runs):
         groups.setdefault((row["scenario"], row["target_gamma"], row["method"]), []).append(row)
@@ -101,8 +113,10 @@ def summarize(runs: Sequence[ScenarioRun | Mapping[str, Any]]) -> list[dict[str,
             "seeds": len(items),
             "n_episodes": items[0].get("n_episodes"),
         }
+        if items[0].get("expert") == "dataset":
+            row["expert"] = "dataset"
         for key, _ in _METRICS:
-            vals = np.array([r[key] for r in items], dtype=np.float64)  # None (not measured) -> NaN
+            vals = np.array([r.get(key) for r in items], dtype=np.float64)  # None (not measured) -> NaN
             finite = vals[np.isfinite(vals)]
             row[key] = float(finite.mean()) if finite.size else float("nan")
             row[key + "_se"] = float(finite.std(ddof=1) / np.sqrt(finite.size)) if finite.size > 1 else 0.0
@@ -127,7 +141,9 @@ def markdown_table(
     """The rows of :func:`summarize` as a markdown table: mean ± standard error over
     seeds; the prior criterion also shows (in brackets) its standard error from the
     normalisation's draws, shared by every method of the row group; the last columns are
-    the number of seeds and of demonstrations ``N``.
+    the number of seeds and of demonstrations ``N``. Rows of an expert from a dataset show
+    :data:`NO_TRUE_REWARD` in the true-reward column, and :data:`DATASET_FOOTNOTE` follows
+    the table.
 
     Args:
         rows: the rows of :func:`summarize`.
@@ -138,13 +154,22 @@ def markdown_table(
     # A metric no row measured (e.g. the hypercube column without PolicyWalk) is left out.
     chosen = [(k, h) for k, h in _METRICS if metrics is None or k in metrics]
     chosen = [(k, h) for k, h in chosen if times or k != "seconds"]
-    metrics = [(k, h) for k, h in chosen if any(np.isfinite(r[k]) for r in rows)]
+    dataset = any(r.get("expert") == "dataset" for r in rows)
+    # The true-reward column stays when a dataset row lacks it: its cells say why.
+    metrics = [
+        (k, h)
+        for k, h in chosen
+        if any(np.isfinite(r.get(k, np.nan)) for r in rows) or (k == "suboptimality" and dataset)
+    ]
     head = ["scenario", "gamma'", "method", *(h for _, h in metrics), "seeds", "N"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         cells = [str(r["scenario"]), format(r["gamma'"], "g"), str(r["method"])]
         for key, _ in metrics:
-            cell = _fmt(r[key], r[key + "_se"], 4 if key == "seconds" else 3)
+            if key == "suboptimality" and r.get("expert") == "dataset":
+                cells.append(NO_TRUE_REWARD)
+                continue
+            cell = _fmt(r.get(key, np.nan), r.get(key + "_se", 0.0), 4 if key == "seconds" else 3)
             draws = r.get("expected_suboptimality_draws", float("nan"))
             if key == "expected_suboptimality" and np.isfinite(r[key]) and np.isfinite(draws):
                 cell += f" [{draws:.3f}]"
@@ -152,7 +177,20 @@ def markdown_table(
         n = r.get("n_episodes")
         cells += [str(r["seeds"]), "?" if n is None else str(n)]
         lines.append("| " + " | ".join(cells) + " |")
+    if dataset:
+        lines += ["", DATASET_FOOTNOTE]
     return "\n".join(lines) + "\n"
+
+
+#: The true-reward cell of a scenario whose expert is a dataset.
+NO_TRUE_REWARD = "—, no true reward: expert from dataset"
+#: Said under a table with such rows.
+DATASET_FOOTNOTE = (
+    "Rows marked *no true reward* have an expert from a recorded dataset: the reward it acted "
+    "for is unknown, so they are scored by the prior criterion (the feasible set of the "
+    "dataset's empirical policy on the states it visits) and, in *subopt. (target env r)*, by "
+    "the target environment's own reward (n/a when it pays none)."
+)
 
 
 def _goal_cells(reward: np.ndarray) -> np.ndarray | None:
@@ -181,7 +219,8 @@ def plot_run(
         raise ValueError(f"scenario {sc.name!r} has no grid layout to draw (its states are not cells)")
     expert = expert_panel_inputs(run)
     goal = _goal_cells(run.source.reward)
-    panels = [PolicyPanel(run.expert, f"expert in M (gamma={sc.gamma:g})", goal=goal, **expert)]
+    who = "expert" if sc.expert_dataset is None else "expert (dataset, empirical)"
+    panels = [PolicyPanel(run.expert, f"{who} in M (gamma={sc.gamma:g})", goal=goal, **expert)]
     wanted = [f"centroid-{sc.model}" if m == "centroid" else m for m in methods]
     for g, target in run.targets.items():
         forbidden = target.cost.max(axis=1) > 0 if sc.budget is not None else None

@@ -34,6 +34,8 @@ from centroid_gym.evaluation import (
 from centroid_gym.experiments.methods import METHODS, Method, RunContext
 from centroid_gym.experiments.scenarios import (
     Scenario,
+    expert_demonstrations,
+    expert_support,
     get_scenario,
     make_env,
     source_model,
@@ -51,10 +53,12 @@ __all__ = [
     "ScenarioRun",
     "apply_references",
     "expert_panel_inputs",
+    "job_scenario",
     "prior_reference",
     "run_from_job",
     "run_job",
     "run_scenario",
+    "scenario_methods",
 ]
 
 
@@ -70,7 +74,9 @@ class MethodResult:
     seed: int
     """Seed of the run (data collection and every random draw)."""
     suboptimality: float
-    """Normalised suboptimality under the true reward in ``M'`` (0 oracle, 1 uniform)."""
+    """Normalised suboptimality under the true reward in ``M'`` (0 oracle, 1 uniform). With
+    an expert from a dataset there is no true reward: under the target environment's own
+    reward (``nan`` if it pays none), which the reports show apart."""
     prior_value: float
     """``E_r[J_M'(pi; r)] = J_M'(pi; E[r])`` under the paper's prior over the expert's
     feasible set in ``M``: exact (:func:`~centroid_gym.feasible.feasible_reward_mean`)."""
@@ -139,7 +145,37 @@ class ScenarioRun:
 
 
 def _prior_mean(scenario: Scenario, source: TabularModel, pi_E: np.ndarray) -> np.ndarray:
-    return feasible_reward_mean(source.mdp, pi_E, model=scenario.model, temperature=scenario.temperature)
+    return feasible_reward_mean(source.mdp, pi_E, model=scenario.model, temperature=scenario.temperature,
+                                support_mask=expert_support(scenario, source.mdp))
+
+
+def scenario_methods(scenario: Scenario, methods: Sequence[str | Method] | None = None) -> list[Method]:
+    """The methods a run of ``scenario`` runs: ``methods`` (names or
+    :class:`~centroid_gym.experiments.methods.Method` objects), else the scenario's own
+    ``methods``, else every registered method that applies. An expert from a dataset has no
+    known policy: a method that needs the "expert" is left out, and refused when named.
+
+    Raises:
+        TypeError, ValueError: naming an unknown or inapplicable method.
+    """
+    if isinstance(methods, str):
+        raise TypeError(f"methods must be a sequence of names from {', '.join(METHODS)}, got {methods!r}")
+    dataset = scenario.expert_dataset is not None
+    given = methods if methods is not None else scenario.methods
+    if given is None:
+        return [m for m in METHODS.values() if not (dataset and "expert" in m.needs)]
+    chosen = list(given)
+    for i, m in enumerate(chosen):
+        if isinstance(m, str) and m in METHODS:
+            chosen[i] = METHODS[m]
+        elif not isinstance(m, Method):
+            raise ValueError(f"methods must be names from {', '.join(METHODS)} or Method objects, got {m!r}")
+        if dataset and "expert" in chosen[i].needs:
+            raise ValueError(
+                f"method {chosen[i].name!r} needs the expert's policy, which scenario {scenario.name!r} "
+                "does not have: its expert is a dataset"
+            )
+    return chosen
 
 
 def prior_reference(
@@ -181,6 +217,7 @@ def prior_reference(
     ref_policy = plan(target.mdp, r_mean, cost=cost, budget=scenario.budget)
     ref_value = policy_value(target.mdp, ref_policy, r_mean)
     d_ref = occupancy(target.mdp, ref_policy) / (1.0 - target_gamma)
+    on = expert_support(scenario, source.mdp)
     rng = np.random.default_rng([seed, 0])
     bests: list[np.ndarray] = []
     refs: list[np.ndarray] = []
@@ -188,7 +225,8 @@ def prior_reference(
     while done < max_draws:
         m = min(500, max_draws - done) if done >= n_draws else min(500, n_draws - done)
         draws = sample_feasible_rewards(
-            source.mdp, pi_E, model=scenario.model, n=m, rng=rng, temperature=scenario.temperature
+            source.mdp, pi_E, model=scenario.model, n=m, rng=rng, temperature=scenario.temperature,
+            support_mask=on,
         )
         draws[:, target.mdp.terminal] = 0.0  # no reward on the target's terminal states
         bests.append(optimal_values(target.mdp, draws, cost=cost, budget=scenario.budget))
@@ -224,18 +262,20 @@ def run_scenario(
 
     Makes the expert from the source's true reward (:func:`~centroid_gym.expert_policy`
     with the scenario's model and temperature), records ``N`` demonstrations of horizon
-    ``H`` with ``seed``, then for each target discount runs each method on ``M'`` and
-    scores it: normalised suboptimality under the target's true reward; the prior
-    criterion (each policy's expected value under the paper's prior over the expert's
-    feasible set, exact, normalised by the expected optimal value of
-    :func:`prior_reference`); the L1 distance to the expert's occupancy; the constraint
-    violation; the wall time.
+    ``H`` with ``seed`` (or, with an ``expert_dataset``, draws ``N`` of its episodes with
+    ``seed`` and takes the dataset's empirical policy as the expert), then for each target
+    discount runs each method on ``M'`` and scores it: normalised suboptimality under the
+    target's true reward; the prior criterion (each policy's expected value under the
+    paper's prior over the expert's feasible set, exact, normalised by the expected optimal
+    value of :func:`prior_reference`); the L1 distance to the expert's occupancy; the
+    constraint violation; the wall time.
 
     Args:
         scenario: what to run.
         seed: seed of the demonstrations and of every random draw (same seed, same result).
-        methods: names from :data:`~centroid_gym.experiments.methods.METHODS` (default: all of
-            them), or :class:`~centroid_gym.experiments.methods.Method` objects of your own.
+        methods: names from :data:`~centroid_gym.experiments.methods.METHODS`, or
+            :class:`~centroid_gym.experiments.methods.Method` objects of your own (default:
+            :func:`scenario_methods`, the scenario's own or all that apply).
         n_feasible: reward draws for the expected optimal value when ``references`` is not
             given (drawn with this ``seed``), ``>= 2``; ``0`` leaves the normalised prior
             criterion out (``nan``; the exact values are still reported).
@@ -259,22 +299,24 @@ def run_scenario(
     # Checked before the expensive steps below, not after them.
     maxent_iter = check_int(maxent_iter, name="maxent_iter", minimum=1)
     policy_walk_samples = check_int(policy_walk_samples, name="policy_walk_samples", minimum=1)
-    if isinstance(methods, str):
-        raise TypeError(f"methods must be a sequence of names from {', '.join(METHODS)}, got {methods!r}")
-    chosen = list(METHODS.values()) if methods is None else list(methods)
-    for i, m in enumerate(chosen):
-        if isinstance(m, str) and m in METHODS:
-            chosen[i] = METHODS[m]
-        elif not isinstance(m, Method):
-            raise ValueError(f"methods must be names from {', '.join(METHODS)} or Method objects, got {m!r}")
+    chosen = scenario_methods(scenario, methods)
     tick = progress or (lambda _label: None)
 
     tick("expert")
     source, pi_E = source_model(scenario)
     tick("demonstrations")
-    env = make_env(scenario.source)
-    demos = collect(env, pi_E, n_episodes=scenario.n_episodes, horizon=scenario.horizon, seed=seed)
-    env.close()
+    if scenario.expert_dataset is None:
+        env = make_env(scenario.source)
+        demos = collect(env, pi_E, n_episodes=scenario.n_episodes, horizon=scenario.horizon, seed=seed)
+        env.close()
+    else:  # N episodes of the dataset, drawn with the seed
+        data = expert_demonstrations(scenario)
+        if scenario.n_episodes > len(data):
+            raise ValueError(
+                f"scenario {scenario.name!r}: n_episodes must be at most the {len(data)} episodes of its "
+                f"expert dataset, got {scenario.n_episodes}"
+            )
+        demos = data.subsample(scenario.n_episodes, rng=np.random.default_rng([seed, 4]))
     tick("feasible rewards")
     r_mean = _prior_mean(scenario, source, pi_E)
     refs = dict(references or {})
@@ -379,7 +421,11 @@ def run_job(job: Mapping[str, Any]) -> dict[str, Any]:
       ..., "policies": bool}``: :func:`run_scenario` without the normalisation (the
       aggregation applies the references); returns ``scenario``, ``seed``,
       ``n_transitions``, ``n_episodes``, ``diagnostics`` and one dict per (discount,
-      method) in ``results``, each with its ``policy`` as nested lists when ``policies``.
+      method) in ``results``, each with its ``policy`` as nested lists when ``policies``;
+      with an expert from a dataset also ``"expert": "dataset"``.
+
+    Either kind may carry ``"spec"``, a whole scenario (:func:`job_scenario`), for scenarios
+    that are not built in.
 
     The result depends only on the job (every random draw is seeded from it), so any
     runner that maps this function over the jobs gives the same results.
@@ -387,7 +433,7 @@ def run_job(job: Mapping[str, Any]) -> dict[str, Any]:
     if not isinstance(job, Mapping):
         raise TypeError(f"job must be a mapping, got {describe(job)}")
     kind = job.get("kind")
-    sc = get_scenario(job.get("scenario"))
+    sc = job_scenario(job)
     if kind == "reference":
         ref = prior_reference(
             sc, float(job["target_gamma"]), n_draws=int(job["n_draws"]), seed=int(job["seed"])
@@ -405,14 +451,14 @@ def run_job(job: Mapping[str, Any]) -> dict[str, Any]:
         check_convergence=True,
     )
     keep = bool(job.get("policies", False))
-    rows = []
+    rows: list[dict[str, Any]] = []
     for r in run.results:
         # Strict JSON: a value that was not measured (NaN) is None.
         row = {k: _json_value(getattr(r, k)) for k in RESULT_FIELDS}
         if keep:
             row["policy"] = r.policy.tolist()
         rows.append(row)
-    return {
+    out = {
         "kind": "run",
         "scenario": sc.name,
         "seed": run.seed,
@@ -421,6 +467,24 @@ def run_job(job: Mapping[str, Any]) -> dict[str, Any]:
         "diagnostics": {k: _json_value(v) for k, v in run.diagnostics.items()},
         "results": rows,
     }
+    if sc.expert_dataset is not None:  # no true reward: the reports say so
+        out["expert"] = "dataset"
+    return out
+
+
+def job_scenario(job: Mapping[str, Any]) -> Scenario:
+    """The scenario of a job: ``job["spec"]``, the content of a scenario file
+    (:func:`~centroid_gym.experiments.scenario_file.scenario_to_dict`) when given, so that a
+    worker needs nothing but the job; else the built-in scenario ``job["scenario"]``."""
+    spec = job.get("spec")
+    if spec is None:
+        return get_scenario(job.get("scenario"))
+    from centroid_gym.experiments.scenario_file import scenario_from_dict
+
+    sc = scenario_from_dict(spec, origin=f"the spec of job {job.get('scenario')!r}")
+    if sc.name != job.get("scenario"):
+        raise ValueError(f"job['scenario'] must be its spec's name {sc.name!r}, got {job.get('scenario')!r}")
+    return sc
 
 
 def apply_references(results: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
@@ -435,6 +499,8 @@ def apply_references(results: Sequence[Mapping[str, Any]]) -> list[dict[str, Any
             ref = refs.get((res["scenario"], row["target_gamma"]))
             out = {k: v for k, v in row.items() if k != "policy"} | {"scenario": res["scenario"]}
             out["n_episodes"] = res["n_episodes"]
+            if "expert" in res:
+                out["expert"] = res["expert"]
             if ref is not None:
                 est = normalized_regret(
                     row["prior_value"], row["prior_uniform"], ref["optimal_value"], ref["optimal_stderr"]
@@ -447,17 +513,19 @@ def apply_references(results: Sequence[Mapping[str, Any]]) -> list[dict[str, Any
 def expert_panel_inputs(run: ScenarioRun) -> dict[str, np.ndarray]:
     """Occupancy, support and start of the expert in ``M`` (for the first panel)."""
     mdp = run.source.mdp
+    on = expert_support(run.scenario, mdp)
     return {
         "occupancy": occupancy(mdp, run.expert),
-        "domain": support(mdp, run.expert),
+        "domain": support(mdp, run.expert) if on is None else on,
         "start": np.asarray(mdp.initial),
     }
 
 
-def run_from_job(result: Mapping[str, Any]) -> ScenarioRun:
+def run_from_job(result: Mapping[str, Any], scenario: Scenario | None = None) -> ScenarioRun:
     """A :class:`ScenarioRun` rebuilt from a ``run`` job result that kept its policies
-    (the models are recomputed from the scenario; for :func:`plot_run`)."""
-    sc = get_scenario(result["scenario"])
+    (the models are recomputed from ``scenario``, by default the built-in one of the
+    result's name; for :func:`plot_run`)."""
+    sc = get_scenario(result["scenario"]) if scenario is None else scenario
     source, pi_E = source_model(sc)
     targets = {g: target_model(sc, g) for g in sc.target_gammas}
     rows = []

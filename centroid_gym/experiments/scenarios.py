@@ -9,7 +9,9 @@ difference`` (start outside the support, forbidden wall), pure start shifts and 
 discount shifts, the authors' released setup (forbidden column, same dynamics), a
 CliffWalking slip sweep (:data:`SLIP_SWEEP`), and FrozenLake, CliffWalking, Taxi and
 MiniGrid pairs). :func:`source_model` and :func:`target_model` turn a scenario into the
-tabular models of ``M`` (with the expert's policy) and ``M'``.
+tabular models of ``M`` (with the expert's policy) and ``M'``. A scenario may take its
+expert from a recorded dataset (``expert_dataset``) instead of planning one:
+:func:`dataset_expert` is then its policy and support.
 
 This module is data and the models made from it; running a scenario is
 :mod:`centroid_gym.experiments.run`, the methods it runs :mod:`centroid_gym.experiments.methods`.
@@ -17,6 +19,8 @@ This module is data and the models made from it; running a scenario is
 
 from __future__ import annotations
 
+import functools
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from types import MappingProxyType
@@ -26,7 +30,9 @@ import gymnasium as gym
 import numpy as np
 
 from centroid_gym._checks import check_choice, check_int, check_positive, describe
+from centroid_gym.baselines._empirical import empirical_policy
 from centroid_gym.behavior import MODELS, expert_policy
+from centroid_gym.data import Demonstrations
 from centroid_gym.mdp import TabularMDP, TabularModel
 from centroid_gym.plotting import CLIFFWALKING_DIRECTIONS, FROZENLAKE_DIRECTIONS, GRID_DIRECTIONS
 
@@ -36,7 +42,11 @@ __all__ = [
     "SLIP_SWEEP",
     "EnvConfig",
     "Scenario",
+    "dataset_expert",
+    "expert_demonstrations",
+    "expert_support",
     "get_scenario",
+    "load_expert_dataset",
     "make_env",
     "source_model",
     "target_model",
@@ -56,6 +66,21 @@ class EnvConfig:
     layout_seed: int | None = None
     """With ``minigrid``: the seed that fixes a layout drawn at random on each reset
     (``MiniGrid-FourRooms-v0``); ``None`` for fixed layouts."""
+
+    def __post_init__(self) -> None:
+        # Options held read-only, arrays as tuples: two configs that make the same
+        # environment compare equal however their options were written (a file's arrays).
+        frozen = {str(k): _frozen(v) for k, v in dict(self.kwargs).items()}
+        object.__setattr__(self, "kwargs", MappingProxyType(frozen))
+
+
+def _frozen(value: Any) -> Any:
+    """Lists and tuples as tuples, nested (mappings copied as dicts)."""
+    if isinstance(value, list | tuple):
+        return tuple(_frozen(v) for v in value)
+    if isinstance(value, Mapping):
+        return {k: _frozen(v) for k, v in value.items()}
+    return value
 
 
 def make_env(config: EnvConfig) -> gym.Env:
@@ -114,6 +139,17 @@ class Scenario:
     """``(d_row, d_col)`` of each action, for the panels."""
     note: str = ""
     """What to expect, said in advance."""
+    methods: tuple[str, ...] | None = None
+    """The methods to run (names of :data:`~centroid_gym.experiments.methods.METHODS`);
+    ``None``: every method that applies."""
+    expert_dataset: str | None = None
+    """A recorded expert instead of a planned one: the path of a dataset file
+    (:meth:`~centroid_gym.Demonstrations.save`) or ``"minari:ID"`` (a local Minari
+    dataset). Then the source's reward is not the expert's and there is no true reward:
+    each seed draws ``n_episodes`` of the dataset's episodes, the prior criterion uses the
+    feasible set of the dataset's empirical policy on the states it visits, and
+    ``suboptimality`` is measured under the target environment's own reward (when it pays
+    one). ``None``: the expert is planned for the source's reward."""
 
     def __post_init__(self) -> None:
         check_choice(self.model, MODELS, name="model")
@@ -131,6 +167,13 @@ class Scenario:
                 raise ValueError(f"{name} must be in [0, 1), got {g!r}")
         if self.target_mix is not None and not (_is_number(self.target_mix) and 0 <= self.target_mix <= 1):
             raise ValueError(f"target_mix must be a number in [0, 1] or None, got {self.target_mix!r}")
+        methods, data = self.methods, self.expert_dataset
+        if methods is not None:
+            if isinstance(methods, str) or not all(isinstance(m, str) for m in methods):
+                raise TypeError(f"methods must be a tuple of method names or None, got {describe(methods)}")
+            object.__setattr__(self, "methods", tuple(methods))
+        if data is not None and not (isinstance(data, str) and data):
+            raise TypeError(f"expert_dataset must be a file path, 'minari:ID' or None, got {describe(data)}")
         if self.budget is not None:
             if not _is_number(self.budget):
                 raise TypeError(f"budget must be a number or None, got {describe(self.budget)}")
@@ -382,12 +425,73 @@ def get_scenario(name: str) -> Scenario:
 
 
 def source_model(scenario: Scenario) -> tuple[TabularModel, np.ndarray]:
-    """The model of ``M`` and the expert's policy there (deterministic in the scenario)."""
+    """The model of ``M`` and the expert's policy there (deterministic in the scenario):
+    planned for the source's reward, or the empirical policy of the expert dataset
+    (:func:`dataset_expert`)."""
     env = make_env(scenario.source)
     source = TabularMDP.from_env(env, gamma=scenario.gamma)
     env.close()
+    if scenario.expert_dataset is not None:
+        return source, dataset_expert(scenario, source.mdp)[0]
     pi_E = expert_policy(source.mdp, source.reward, model=scenario.model, temperature=scenario.temperature)
     return source, pi_E
+
+
+# -- an expert from a dataset --------------------------------------------------------------
+#: Prefix of an ``expert_dataset`` that names a local Minari dataset instead of a file.
+MINARI_PREFIX = "minari:"
+#: ``pi_min`` of the empirical policy of an expert dataset (MCE and BIRL need ``log pi``).
+DATASET_PI_MIN = 1e-6
+
+
+def load_expert_dataset(ref: str) -> Demonstrations:
+    """The :class:`~centroid_gym.Demonstrations` of an ``expert_dataset`` reference: a file
+    of :meth:`~centroid_gym.Demonstrations.save`, or ``"minari:ID"`` (a local Minari dataset)."""
+    if ref.startswith(MINARI_PREFIX):
+        return Demonstrations.from_minari(ref[len(MINARI_PREFIX) :])
+    return Demonstrations.load(ref)
+
+
+@functools.lru_cache(maxsize=8)
+def _read_dataset(ref: str, stamp: tuple[int, int] | None) -> Demonstrations:
+    return load_expert_dataset(ref)
+
+
+def expert_demonstrations(scenario: Scenario) -> Demonstrations:
+    """The whole expert dataset of ``scenario`` (read once per version of the file)."""
+    ref = scenario.expert_dataset
+    if ref is None:
+        raise ValueError(f"scenario {scenario.name!r} has no expert_dataset: its expert is planned")
+    try:
+        st = os.stat(ref)
+        stamp = (st.st_mtime_ns, st.st_size)
+    except OSError:
+        stamp = None  # a Minari id (or a file gone: the reader says so)
+    return _read_dataset(ref, stamp)
+
+
+def dataset_expert(scenario: Scenario, mdp: TabularMDP) -> tuple[np.ndarray, np.ndarray]:
+    """``(pi_E, visited)`` of a scenario whose expert is a dataset: the empirical policy of the
+    whole dataset ``(S, A)`` (uniform on unvisited states; for MCE and BIRL clipped below at
+    :data:`DATASET_PI_MIN` and renormalised, since their feasible sets need ``log pi``) and
+    the states it visits ``(S,)``, the support of the prior's feasible set."""
+    data = expert_demonstrations(scenario)
+    if (data.n_states, data.n_actions) != (mdp.n_states, mdp.n_actions):
+        raise ValueError(
+            f"scenario {scenario.name!r}: expert_dataset {scenario.expert_dataset!r} has {data.n_states} "
+            f"states and {data.n_actions} actions, the source {mdp.n_states} and {mdp.n_actions}"
+        )
+    pi, visited = empirical_policy(data)
+    if scenario.model != "opt":
+        pi = np.maximum(pi, DATASET_PI_MIN)
+        pi /= pi.sum(axis=1, keepdims=True)
+    return pi, visited
+
+
+def expert_support(scenario: Scenario, mdp: TabularMDP) -> np.ndarray | None:
+    """The support of the prior's feasible set given to the prior's functions: the dataset's
+    visited states ``(S,)``, or ``None`` for a planned expert (its reachable states)."""
+    return None if scenario.expert_dataset is None else dataset_expert(scenario, mdp)[1]
 
 
 def target_model(scenario: Scenario, gamma: float) -> TabularModel:

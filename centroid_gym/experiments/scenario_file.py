@@ -1,6 +1,6 @@
 """Scenario files: a transfer scenario as a small TOML file, read, checked and written.
 
-A file holds everything a :class:`~centroid_gym.scenarios.Scenario` holds, one key per
+A file holds everything a :class:`~centroid_gym.experiments.scenarios.Scenario` holds, one key per
 field, under the field's own name (``n_episodes`` is the paper's ``N``, ``horizon`` its
 ``H``), with the two environments as tables::
 
@@ -55,14 +55,17 @@ from typing import Any
 
 from centroid_gym._io import atomic_open
 from centroid_gym.behavior import MODELS
+from centroid_gym.experiments.methods import METHODS
+from centroid_gym.experiments.scenarios import MINARI_PREFIX, EnvConfig, Scenario, load_expert_dataset
 from centroid_gym.plotting import CLIFFWALKING_DIRECTIONS, FROZENLAKE_DIRECTIONS, GRID_DIRECTIONS
-from centroid_gym.scenarios import EnvConfig, Scenario
 
 __all__ = [
     "DIRECTION_PRESETS",
+    "ENV_FIELDS",
     "FIELDS",
     "FORMAT_VERSION",
     "ScenarioFileError",
+    "check_scenario_envs",
     "dump_scenario",
     "load_scenario",
     "scenario_from_dict",
@@ -80,9 +83,6 @@ DIRECTION_PRESETS: Mapping[str, tuple[tuple[int, int], ...]] = {
     "frozenlake": FROZENLAKE_DIRECTIONS,
     "cliffwalking": CLIFFWALKING_DIRECTIONS,
 }
-
-#: Prefix of an ``expert_dataset`` that names a local Minari dataset instead of a file.
-MINARI_PREFIX = "minari:"
 
 #: Top-level fields: ``name -> what is expected`` (the documentation of the format).
 FIELDS: Mapping[str, str] = {
@@ -125,10 +125,6 @@ _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
 
 class ScenarioFileError(ValueError):
     """A scenario file that cannot be used: one line, ``FILE: FIELD: what was expected``."""
-
-
-def _scenario_fields() -> set[str]:
-    return {f.name for f in dataclass_fields(Scenario)}
 
 
 def _given(x: Any) -> str:
@@ -254,8 +250,6 @@ def _directions(c: _Checker, value: Any) -> tuple[tuple[int, int], ...]:
 
 
 def _methods(c: _Checker, value: Any) -> tuple[str, ...]:
-    from centroid_gym.scenarios import METHODS
-
     what = f"an array of method names from {', '.join(METHODS)}"
     names = c.array(value, "methods", what)
     if not names:
@@ -308,8 +302,7 @@ def scenario_from_dict(
     """
     c = _Checker(origin)
     data = c.table(data, "the file")
-    allowed = {k: v for k, v in FIELDS.items() if k in _scenario_fields() or k == "format"}
-    c.known(data, allowed)
+    c.known(data, FIELDS)
     version = data.get("format", FORMAT_VERSION)
     if isinstance(version, bool) or version != FORMAT_VERSION:
         raise c.expect("format", f"{FORMAT_VERSION} (the version this library reads)", version)
@@ -411,16 +404,6 @@ def load_scenario(path: str | os.PathLike[str], *, check_envs: bool = True) -> S
 
 
 # -- checks that need the environments -----------------------------------------------------
-def load_expert_dataset(ref: str) -> Any:
-    """The :class:`~centroid_gym.Demonstrations` of an ``expert_dataset`` reference: a file
-    of :meth:`~centroid_gym.Demonstrations.save`, or ``"minari:ID"`` (a local Minari dataset)."""
-    from centroid_gym.data import Demonstrations
-
-    if ref.startswith(MINARI_PREFIX):
-        return Demonstrations.from_minari(ref[len(MINARI_PREFIX):])
-    return Demonstrations.load(ref)
-
-
 def check_scenario_envs(scenario: Scenario, *, origin: str = "<scenario>") -> None:
     """Make both environments of ``scenario`` and check what a run would otherwise find late:
     ids that are registered, options the environments accept, ``Discrete`` state and
@@ -448,7 +431,7 @@ def check_scenario_envs(scenario: Scenario, *, origin: str = "<scenario>") -> No
     if scenario.grid is not None and len(scenario.directions) != A:  # drawn only with a grid
         n = len(scenario.directions)
         raise c.fail("directions", f"expected one [d_row, d_col] per action ({A}), got {n}")
-    ref = getattr(scenario, "expert_dataset", None)
+    ref = scenario.expert_dataset
     if ref is not None:
         try:
             demos = load_expert_dataset(ref)
