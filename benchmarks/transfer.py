@@ -512,6 +512,8 @@ def report(
             f"{c.get('policy_walk_ess_median', nan):.1f} | {c.get('policy_walk_policy_change', nan):.3f} | "
             f"{'yes' if pw <= POLICY_WALK_TOL else 'no' if pw > POLICY_WALK_TOL else 'not run'} |"
         )
+    if not any(conv.get(name) for name in names):
+        lines.append("| (no scenario ran MaxEnt or PolicyWalk) | | | | | | | | |")
     if failed:
         lines += ["", "## Failed jobs", "", *(f"- {line}" for line in failed)]
     lines += ["", "## Every row", "", table]

@@ -169,6 +169,9 @@ def markdown_table(
             if key == "suboptimality" and r.get("expert") == "dataset":
                 cells.append(NO_TRUE_REWARD)
                 continue
+            if key == "env_suboptimality" and r.get("expert") != "dataset":
+                cells.append("= true r")  # a planned expert's true reward is the target's own
+                continue
             cell = _fmt(r.get(key, np.nan), r.get(key + "_se", 0.0), 4 if key == "seconds" else 3)
             draws = r.get("expected_suboptimality_draws", float("nan"))
             if key == "expected_suboptimality" and np.isfinite(r[key]) and np.isfinite(draws):
@@ -219,7 +222,7 @@ def plot_run(
         raise ValueError(f"scenario {sc.name!r} has no grid layout to draw (its states are not cells)")
     expert = expert_panel_inputs(run)
     goal = _goal_cells(run.source.reward)
-    who = "expert" if sc.expert_dataset is None else "expert (dataset, empirical)"
+    who = "expert" if sc.expert_dataset is None else "dataset expert"  # its empirical policy
     panels = [PolicyPanel(run.expert, f"{who} in M (gamma={sc.gamma:g})", goal=goal, **expert)]
     wanted = [f"centroid-{sc.model}" if m == "centroid" else m for m in methods]
     for g, target in run.targets.items():
