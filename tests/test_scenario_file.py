@@ -7,6 +7,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from centroid_gym.cli import main
@@ -15,6 +16,7 @@ from centroid_gym.experiments import (
     FIELDS,
     NO_TRUE_REWARD,
     SCENARIOS,
+    EnvConfig,
     Scenario,
     ScenarioFileError,
     apply_references,
@@ -27,6 +29,7 @@ from centroid_gym.experiments import (
     scenario_to_dict,
     scenario_to_toml,
     summarize,
+    target_model,
 )
 
 GOOD = """
@@ -344,3 +347,44 @@ def test_bench_keeps_scenario_files_out_of_the_committed_results(
     )
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "bad.toml: horizon: expected an integer >= 1, got 0 (integer)" in err
+
+
+SHIFTED = """
+name = "grid-shift"
+model = "opt"
+gamma = 0.9
+n_episodes = 3
+horizon = 10
+grid = [4, 4]
+
+[source]
+id = "centroid_gym/GridWorld-v0"
+kwargs = {size = 4, reward = [[3, 3]]}
+
+[target]
+id = "centroid_gym/GridWorld-v0"
+kwargs = {size = 4, reward = [[3, 3]]}
+[target.shift]
+action_permutation = [1, 0, 3, 2, 4]
+"""
+
+
+def test_a_dynamics_shift_in_a_file_is_the_shift_it_names() -> None:
+    """``[target.shift]`` wraps the target in DynamicsShift: the reversing permutation gives
+    the model of the grid's own reversed dynamics; the file round-trips."""
+    sc = scenario_from_toml(SHIFTED, check_envs=True)
+    assert dict(sc.target.shift) == {"action_permutation": (1, 0, 3, 2, 4)}
+    assert scenario_from_toml(scenario_to_toml(sc)) == sc
+    shifted = target_model(sc, 0.9)
+    reversed_grid = EnvConfig("centroid_gym/GridWorld-v0", {"size": 4, "reward": [[3, 3]], "reversed": True})
+    plain = target_model(sc.with_options(target=reversed_grid), 0.9)
+    np.testing.assert_array_equal(
+        shifted.mdp.sparse_transitions().toarray(), plain.mdp.sparse_transitions().toarray()
+    )
+    np.testing.assert_array_equal(shifted.reward, plain.reward)
+    bad = SHIFTED.replace("action_permutation = [1, 0, 3, 2, 4]", "slip = 2")
+    with pytest.raises(ScenarioFileError, match=r"target\.shift\.slip: expected a number in \[0, 1\], got 2"):
+        scenario_from_toml(bad)
+    bad = SHIFTED.replace("[1, 0, 3, 2, 4]", "[1, 1, 3, 2, 4]")
+    with pytest.raises(ScenarioFileError, match=r"<string>: target\.shift: .*permutation"):
+        scenario_from_toml(bad, check_envs=True)

@@ -64,6 +64,7 @@ __all__ = [
     "ENV_FIELDS",
     "FIELDS",
     "FORMAT_VERSION",
+    "SHIFT_FIELDS",
     "ScenarioFileError",
     "check_scenario_envs",
     "dump_scenario",
@@ -117,6 +118,14 @@ ENV_FIELDS: Mapping[str, str] = {
     "kwargs": "optional table, the keyword options of gymnasium.make",
     "minigrid": "optional bool, wrap a MiniGrid environment in centroid_envs.MiniGridTabular",
     "layout_seed": "optional integer >= 0, with minigrid: the seed fixing a random layout",
+    "shift": "optional table, centroid_envs.DynamicsShift around the environment (shifted dynamics)",
+}
+
+#: Fields of a ``shift`` table (the options of ``centroid_envs.DynamicsShift``).
+SHIFT_FIELDS: Mapping[str, str] = {
+    "action_permutation": "optional array, the action run below for each action taken (a permutation)",
+    "slip": "optional number in [0, 1], the probability of running a uniformly random action",
+    "initial": "optional, a new start: a state index or an array of start probabilities",
 }
 
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
@@ -225,7 +234,28 @@ def _env(c: _Checker, value: Any, field: str) -> EnvConfig:
         if not minigrid:
             raise c.fail(f"{field}.layout_seed", "fixes the layout of a MiniGrid environment: it needs "
                          "minigrid = true")
-    return EnvConfig(env_id, _freeze(kwargs), minigrid, seed)
+    shift = data.get("shift")
+    if shift is not None:
+        shift = dict(c.table(shift, f"{field}.shift"))
+        c.known(shift, SHIFT_FIELDS, prefix=f"{field}.shift.")
+        if "action_permutation" in shift:
+            perm = c.array(shift["action_permutation"], f"{field}.shift.action_permutation",
+                           "an array of action indices (a permutation)")
+            for i, a in enumerate(perm):
+                c.integer(a, f"{field}.shift.action_permutation[{i}]", minimum=0)
+        if "slip" in shift:
+            shift["slip"] = c.number(shift["slip"], f"{field}.shift.slip", lo=0.0, hi=1.0, hi_open=False,
+                                     what="a number in [0, 1]")
+        if "initial" in shift:
+            start = shift["initial"]
+            if isinstance(start, list | tuple):
+                for i, p in enumerate(start):
+                    c.number(p, f"{field}.shift.initial[{i}]", lo=0.0, hi=1.0, hi_open=False,
+                             what="a probability in [0, 1]")
+            else:
+                c.integer(start, f"{field}.shift.initial", minimum=0)
+        shift = _freeze(shift)
+    return EnvConfig(env_id, _freeze(kwargs), minigrid, seed, shift)
 
 
 def _directions(c: _Checker, value: Any) -> tuple[tuple[int, int], ...]:
@@ -485,6 +515,14 @@ def _env_sizes(c: _Checker, config: EnvConfig, field: str) -> tuple[int, int]:
             except ValueError as exc:
                 raise c.fail(f"{field}.layout_seed", str(exc).replace("pass seed= to", "set layout_seed in")
                              ) from None
+        if config.shift is not None:
+            from centroid_envs import DynamicsShift
+
+            try:
+                env = DynamicsShift(env, **dict(config.shift))
+            except (TypeError, ValueError) as exc:
+                text = str(exc).strip().splitlines()
+                raise c.fail(f"{field}.shift", text[0] if text else type(exc).__name__) from None
         obs, act = env.observation_space, env.action_space
         if not isinstance(obs, spaces.Discrete) or not isinstance(act, spaces.Discrete):
             raise c.fail(f"{field}.id", f"{config.id!r} is not tabular: its spaces are {obs} and {act}, "
@@ -513,6 +551,8 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
                 env["minigrid"] = True
             if value.layout_seed is not None:
                 env["layout_seed"] = value.layout_seed
+            if value.shift is not None:
+                env["shift"] = _plain(dict(value.shift), f"{f.name}.shift")
             value = env
         elif f.name == "directions":
             preset = next((k for k, v in DIRECTION_PRESETS.items() if tuple(map(tuple, v)) == value), None)
@@ -602,11 +642,12 @@ def scenario_to_toml(scenario: Scenario) -> str:
             lines.append("# " + _OPTIONAL_HINTS[key])
     for name, env in tables.items():
         lines += ["", f"[{name}]"]
-        kwargs = env.pop("kwargs", None)
+        subtables = {k: env.pop(k) for k in ("kwargs", "shift") if k in env}
         lines += [f"{_key(k)} = {_value(v)}" for k, v in env.items()]
-        if kwargs:
-            lines += ["", f"[{name}.kwargs]"]
-            lines += [f"{_key(k)} = {_value(v)}" for k, v in kwargs.items()]
+        for sub, table in subtables.items():
+            if table:
+                lines += ["", f"[{name}.{sub}]"]
+                lines += [f"{_key(k)} = {_value(v)}" for k, v in table.items()]
     return "\n".join(lines) + "\n"
 
 

@@ -66,12 +66,19 @@ class EnvConfig:
     layout_seed: int | None = None
     """With ``minigrid``: the seed that fixes a layout drawn at random on each reset
     (``MiniGrid-FourRooms-v0``); ``None`` for fixed layouts."""
+    shift: Mapping[str, Any] | None = None
+    """Options of ``centroid_envs.DynamicsShift`` (``action_permutation``, ``slip``,
+    ``initial``) wrapped around the environment: the same environment with shifted
+    dynamics; ``None``: none."""
 
     def __post_init__(self) -> None:
         # Options held read-only, arrays as tuples: two configs that make the same
         # environment compare equal however their options were written (a file's arrays).
         frozen = {str(k): _frozen(v) for k, v in dict(self.kwargs).items()}
         object.__setattr__(self, "kwargs", MappingProxyType(frozen))
+        if self.shift is not None:
+            shift = {str(k): _frozen(v) for k, v in dict(self.shift).items()}
+            object.__setattr__(self, "shift", MappingProxyType(shift))
 
 
 def _frozen(value: Any) -> Any:
@@ -92,6 +99,10 @@ def make_env(config: EnvConfig) -> gym.Env:
         from centroid_envs import MiniGridTabular
 
         env = MiniGridTabular(env, seed=config.layout_seed)
+    if config.shift is not None:
+        from centroid_envs import DynamicsShift
+
+        env = DynamicsShift(env, **dict(config.shift))
     return env
 
 
