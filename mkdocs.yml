@@ -71,6 +71,7 @@ nav:
       - Command line: cli.md
       - Distributed sweeps: distributed.md
       - Reliability: reliability.md
+      - Contributing: contributing.md
   - Results:
       - Transfer benchmark: transfer.md
       - Benchmarks: benchmarks.md

@@ -58,10 +58,14 @@ def test_rewards_have_the_centroid_form(tabular):
             np.testing.assert_array_equal(table.max(axis=1), 0.0)
         else:
             np.testing.assert_allclose(table, np.maximum(np.log(lc.predict_proba(np.eye(9))), math.log(1e-2)))
-        # batched and single calls agree
+        # Batched and single calls agree to float32 round-off: the network runs in float32,
+        # and its matrix products on a batch of 2, 1 or 9 rows take kernels (and summation
+        # orders) that depend on the shape and the CPU, so the logits may differ by a few
+        # float32 ulps; the log-softmax (float64) passes that on about twice.
+        tol = 16 * float(np.finfo(np.float32).eps) * max(1.0, float(np.abs(table).max()))
         r = lc.reward(np.eye(9)[[2, 5]], np.array([1, 3]))
-        np.testing.assert_array_equal(r, table[[2, 5], [1, 3]])
-        assert lc.reward(np.eye(9)[5], 3) == pytest.approx(table[5, 3], abs=1e-6)  # float32 batches
+        np.testing.assert_allclose(r, table[[2, 5], [1, 3]], rtol=0, atol=tol)
+        assert lc.reward(np.eye(9)[5], 3) == pytest.approx(table[5, 3], abs=tol)
         assert (lc.predict(np.eye(9)) == table.argmax(axis=1)).all()
 
 

@@ -75,7 +75,9 @@ def test_same_start_value_as_the_lp_on_random_mdps(seed):
     pi = cg.plan(mdp, reward, cost=cost, budget=0)
     lp = constrained_plan(mdp, reward, cost, 0)
     assert start_value(mdp, pi, reward) == pytest.approx(start_value(mdp, lp, reward), abs=1e-7)
-    assert mdp.initial @ cg.policy_evaluation(mdp, pi, cost) == 0.0
+    # Zero in exact arithmetic; the linear solve may leave round-off of the size of
+    # eps * S * max(cost) / (1 - gamma) in states it mixes with costly ones.
+    assert abs(mdp.initial @ cg.policy_evaluation(mdp, pi, cost)) <= 1e-12
 
 
 def test_some_random_mdp_has_unsafe_states_and_some_a_feasible_start():
@@ -125,7 +127,7 @@ def test_optimal_from_every_state_by_brute_force(seed):
     assert safe[0]  # the seeds are chosen so that the start can avoid cost
     pi = cg.plan(mdp, reward, cost=cost, budget=0)
     V = cg.policy_evaluation(mdp, pi, cost)
-    np.testing.assert_array_equal(V[safe], 0.0)  # no cost from any safe state
+    np.testing.assert_allclose(V[safe], 0.0, rtol=0, atol=1e-12)  # no cost from any safe state (to round-off)
     np.testing.assert_allclose(cg.policy_evaluation(mdp, pi, reward)[safe], best[safe], atol=1e-8)
 
 
