@@ -46,9 +46,10 @@ which such a state is no longer terminal, and then it gets the agnostic value.
 
 from __future__ import annotations
 
+import json
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -78,7 +79,7 @@ from centroid_gym._checks import (
 )
 from centroid_gym.behavior import MODELS
 from centroid_gym.counts import Counts, _every_visit_counts, _first_visit_counts
-from centroid_gym.data import Demonstrations
+from centroid_gym.data import Demonstrations, _check_json, _copy_json
 from centroid_gym.mdp import TabularMDP, check_mdp
 from centroid_gym.planning import plan, policy_transitions, support
 
@@ -133,12 +134,20 @@ class Centroid:
     """``True`` for a closed form from a known policy, ``False`` for an estimate."""
     n_episodes: int
     """The number of trajectories counted (0 for an exact centroid)."""
+    source: dict = field(default_factory=dict)
+    """The environment ``M`` the centroid comes from, as far as it is known:
+    ``{"env_id": str, "env_kwargs": dict}`` (taken from the demonstrations' metadata by
+    :func:`estimate_centroid`), empty when unknown (an exact centroid, demonstrations
+    sampled from a bare :class:`~centroid_gym.TabularMDP`, a file of schema version 1).
+    The command line compares it with the target it plans on."""
 
     def __post_init__(self) -> None:
         reward = np.array(as_float_array(self.reward, name="reward"), dtype=np.float64)  # our own copy
         if reward.ndim != 2:
             raise ValueError(f"reward must have shape (S, A), got {describe(reward)}")
         S, A = reward.shape
+        if S < 1 or A < 1:  # it could be saved, but never loaded or planned on
+            raise ValueError(f"reward must have at least one state and one action, got shape {reward.shape}")
         model = check_choice(self.model, MODELS, name="model")
         sup = as_bool_array(self.support, name="support", shape=(S,)).copy()
         policy = as_float_array(self.policy, name="policy", shape=(S, A)).copy()
@@ -149,14 +158,32 @@ class Centroid:
                 f"({bad[0]}, {bad[1]})"
             )
         counts = as_count_array(self.counts, name="counts", shape=(S, A))
+        pi_min = _check_pi_min(self.pi_min)
+        exact = check_bool(self.exact, name="exact")
+        n_episodes = check_int(self.n_episodes, name="n_episodes", minimum=0)
+        if exact and (counts.any() or n_episodes):
+            raise ValueError(
+                f"an exact centroid (exact=True) has zero counts and n_episodes=0, got counts summing to "
+                f"{int(counts.sum())} and n_episodes={n_episodes}"
+            )
+        _check_form(model, reward, sup, policy, pi_min)
+        if not isinstance(self.source, dict):
+            raise TypeError(f"source must be a dict, got {describe(self.source)}")
+        _check_json(self.source, "source")
+        env_id = self.source.get("env_id")
+        if env_id is not None and not isinstance(env_id, str):
+            raise TypeError(f"source['env_id'] must be a str or None, got {describe(env_id)}")
+        if not isinstance(self.source.get("env_kwargs", {}), dict):
+            raise TypeError(f"source['env_kwargs'] must be a dict, got {describe(self.source['env_kwargs'])}")
+        object.__setattr__(self, "source", _copy_json(self.source))
         for name, arr in (("reward", reward), ("support", sup), ("policy", policy), ("counts", counts)):
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
         object.__setattr__(self, "model", model)
-        object.__setattr__(self, "pi_min", _check_pi_min(self.pi_min))
+        object.__setattr__(self, "pi_min", pi_min)
         object.__setattr__(self, "first_visit", check_bool(self.first_visit, name="first_visit"))
-        object.__setattr__(self, "exact", check_bool(self.exact, name="exact"))
-        object.__setattr__(self, "n_episodes", check_int(self.n_episodes, name="n_episodes", minimum=0))
+        object.__setattr__(self, "exact", exact)
+        object.__setattr__(self, "n_episodes", n_episodes)
 
     @property
     def n_states(self) -> int:
@@ -191,7 +218,8 @@ class Centroid:
     # -- files -------------------------------------------------------------------------
     # Not fields: the header's format name and the newest schema version this library reads.
     _FORMAT_NAME = "centroid-gym.centroid"
-    _SCHEMA_VERSION = 1
+    # Version 2 adds ``source``; version 1 files load with an empty one.
+    _SCHEMA_VERSION = 2
 
     def save(self, path: str | os.PathLike[str], *, compress: bool | int = False) -> None:
         """Write the centroid to one file at ``path`` (``.npz`` is customary), in the
@@ -220,6 +248,7 @@ class Centroid:
             "first_visit": self.first_visit,
             "exact": self.exact,
             "n_episodes": self.n_episodes,
+            "source": self.source,
         }
         top = int(self.counts.max()) if self.counts.size else 0
         arrays = {
@@ -271,6 +300,7 @@ class Centroid:
                 raise DatasetError(
                     f"{archive.path!r}: header {bad[0]} must be true or false, got {h.get(bad[0])!r}"
                 )
+            source = h.get("source", {}) if h["schema_version"] >= 2 else {}
             try:
                 return cls(
                     reward=reward,
@@ -280,6 +310,7 @@ class Centroid:
                     counts=counts,
                     pi_min=h.get("pi_min"),
                     n_episodes=archive.header_int("n_episodes"),
+                    source=source,
                     **flags,
                 )
             except (TypeError, ValueError) as exc:
@@ -287,6 +318,61 @@ class Centroid:
 
 
 # -- the closed forms ---------------------------------------------------------------------
+#: Slack of the form checks of :class:`Centroid` (the library's own centroids meet them
+#: exactly; the slack admits rows that are distributions to ``PROB_ATOL`` per entry).
+_FORM_ATOL = 1e-6
+
+
+def _first_bad(mask: np.ndarray) -> tuple[int, ...]:
+    return tuple(int(i) for i in np.argwhere(mask)[0])
+
+
+def _check_form(model: str, reward: np.ndarray, sup: np.ndarray, policy: np.ndarray, pi_min: float) -> None:
+    """Refuse fields outside the documented form of a centroid (the class docstring):
+    every reward in ``[-1, 0]`` (OPT) or ``[log pi_min, 0]`` (MCE, BIRL), a visited
+    state's best action at exactly 0 (OPT, BIRL), OPT policy rows that are
+    distributions, MCE and BIRL policies clipped at ``pi_min`` (rows summing to
+    ``[1, 1 + A pi_min]`` on the support, ``pi_min`` everywhere outside it)."""
+    S, A = reward.shape
+    low = -1.0 if model == "opt" else math.log(pi_min)
+    out = (reward > 0) | (reward < low - _FORM_ATOL * max(1.0, abs(low)))
+    if out.any():
+        s, a = _first_bad(out)
+        raise ValueError(
+            f"reward of a {model!r} centroid must lie in [{low:.6g}, 0], got {reward[s, a]:.6g} at "
+            f"(s, a) = ({s}, {a})"
+        )
+    if model in ("opt", "birl"):
+        top = reward.max(axis=1)
+        off = sup & (top != 0.0)
+        if off.any():
+            s = int(np.flatnonzero(off)[0])
+            raise ValueError(
+                f"reward of a {model!r} centroid must be exactly 0 on the best action of every support "
+                f"state, got a maximum of {top[s]:.6g} in state {s}"
+            )
+    rows = policy.sum(axis=1)
+    if model == "opt":
+        lo, hi = np.ones(S), np.ones(S)
+    else:
+        if (policy < pi_min - _FORM_ATOL * pi_min).any():
+            s, a = _first_bad(policy < pi_min - _FORM_ATOL * pi_min)
+            raise ValueError(
+                f"policy of a {model!r} centroid is clipped at pi_min={pi_min:g}, got {policy[s, a]:.6g} "
+                f"at (s, a) = ({s}, {a})"
+            )
+        lo = np.where(sup, 1.0, A * pi_min)
+        hi = np.where(sup, 1.0 + A * pi_min, A * pi_min)
+    bad = (rows < lo - _FORM_ATOL) | (rows > hi + _FORM_ATOL)
+    if bad.any():
+        s = int(np.flatnonzero(bad)[0])
+        want = "1" if lo[s] == hi[s] else f"[{lo[s]:.6g}, {hi[s]:.6g}]"
+        where = "" if model == "opt" else (" (a support state)" if sup[s] else " (outside the support)")
+        raise ValueError(
+            f"policy rows of a {model!r} centroid must sum to {want}, got {rows[s]:.6g} in state {s}{where}"
+        )
+
+
 def _check_pi_min(pi_min: Any) -> float:
     v = check_positive(pi_min, name="pi_min")
     if v > 1.0:
@@ -514,7 +600,33 @@ def estimate_centroid(
         first_visit=bool(first_visit),
         exact=False,
         n_episodes=demos.n_episodes if isinstance(demos, Counts) else len(demos),
+        source=source_of(demos.metadata),
     )
+
+
+def source_of(metadata: Any) -> dict:
+    """``{"env_id", "env_kwargs"}`` of the environment recorded in a dataset's (or
+    counts') metadata (``env_id`` and the ``env_spec`` JSON that :func:`~centroid_gym.collect`
+    writes), ``{}`` when it names none. Merged shards (``{"parts": [...]}``) give the
+    environment they share, if they all share one."""
+    if not isinstance(metadata, dict):
+        return {}
+    if set(metadata) == {"parts"} and isinstance(metadata["parts"], list):
+        found = [source_of(m) for m in metadata["parts"]]
+        return found[0] if found and all(f == found[0] for f in found) else {}
+    env_id = metadata.get("env_id")
+    if not isinstance(env_id, str):
+        return {}
+    kwargs: Any = None
+    spec = metadata.get("env_spec")
+    if isinstance(spec, str):
+        try:
+            kwargs = json.loads(spec).get("kwargs")
+        except (ValueError, AttributeError):
+            kwargs = None
+    if not isinstance(kwargs, dict):
+        kwargs = metadata.get("env_kwargs")
+    return {"env_id": env_id, "env_kwargs": kwargs if isinstance(kwargs, dict) else {}}
 
 
 # -- sample complexity --------------------------------------------------------------------
@@ -688,7 +800,7 @@ def sample_bound(
 
 # -- transfer -----------------------------------------------------------------------------
 def transfer(
-    demos: Demonstrations,
+    demos: Demonstrations | Counts,
     target_mdp: TabularMDP,
     *,
     model: str,
@@ -702,7 +814,8 @@ def transfer(
     cost budget when one is given.
 
     Args:
-        demos: the expert's trajectories in ``M``.
+        demos: the expert's trajectories in ``M``, or their
+            :class:`~centroid_gym.Counts` (as :func:`estimate_centroid` takes them).
         target_mdp: ``M'`` (same states and actions, other dynamics, start or discount).
         model: ``"opt"``, ``"mce"`` or ``"birl"``.
         cost, budget: optional ``(S, A)`` cost and budget ``k`` of ``M'``.
@@ -716,7 +829,11 @@ def transfer(
         ValueError: when the demonstrations' ``n_states`` or ``n_actions`` differ from
             ``target_mdp``'s, and on every error of the two steps.
     """
-    demos = _check_demos(demos)
+    if isinstance(demos, Counts):
+        if demos.n_transitions == 0:
+            raise ValueError(f"demos must count at least one transition, got {demos!r}")
+    else:
+        demos = _check_demos(demos)
     check_mdp(target_mdp, name="target_mdp")
     if (demos.n_states, demos.n_actions) != (target_mdp.n_states, target_mdp.n_actions):
         raise ValueError(

@@ -20,6 +20,7 @@ The counting kernels live here, written once; :mod:`centroid_gym.centroids` impo
 
 from __future__ import annotations
 
+import contextvars
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -138,7 +139,35 @@ def _first_visit_counts(demos: Demonstrations) -> np.ndarray:
 
 
 # -- the type -----------------------------------------------------------------------------
-def _count_table(x: Any, *, name: str) -> np.ndarray:
+_INT64_MAX = int(np.iinfo(np.int64).max)
+
+
+def _exact_sum(table: np.ndarray) -> int:
+    """The exact sum of a non-negative int64 table, as a Python int (numpy's would wrap)."""
+    if table.size == 0:
+        return 0
+    if int(table.max()) <= _INT64_MAX // table.size:  # no partial sum can overflow
+        return int(table.sum())
+    return sum(int(v) for v in table.sum(axis=1, dtype=object))
+
+
+def _add_tables(tables: Sequence[np.ndarray], *, name: str) -> np.ndarray:
+    """The entrywise sum of non-negative int64 tables, refused where it overflows int64."""
+    total = np.zeros(tables[0].shape, dtype=np.int64)
+    for t in tables:
+        room = _INT64_MAX - total  # >= 0 everywhere
+        over = t > room
+        if over.any():
+            s, a = np.argwhere(over)[0]
+            raise ValueError(
+                f"the {name} counts of (s, a) = ({s}, {a}) overflow int64 when added "
+                f"({int(total[s, a])} + {int(t[s, a])} > {_INT64_MAX})"
+            )
+        total += t
+    return total
+
+
+def _count_table(x: Any, *, name: str, copy: bool = True) -> np.ndarray:
     arr = np.asarray(x)
     if arr.ndim != 2 or arr.shape[0] < 1 or arr.shape[1] < 1:
         raise ValueError(f"{name} must be an (n_states, n_actions) array, got shape {arr.shape}")
@@ -148,9 +177,15 @@ def _count_table(x: Any, *, name: str) -> np.ndarray:
         raise ValueError(f"{name} must be >= 0, got a minimum of {int(arr.min())}")
     if arr.dtype.kind == "u" and arr.size and int(arr.max()) > np.iinfo(np.int64).max:
         raise ValueError(f"{name} holds counts beyond int64, got a maximum of {int(arr.max())}")
-    out = arr.astype(np.int64, copy=True)
+    out = arr.astype(np.int64, copy=copy)
     out.flags.writeable = False
     return out
+
+
+#: True while :meth:`Counts.load` builds its result from arrays it owns (no second copy).
+_OWNED: contextvars.ContextVar[bool] = contextvars.ContextVar("_OWNED", default=False)
+#: Entries per block of the consistency checks.
+_CHECK_BLOCK = 1 << 16
 
 
 @dataclass(frozen=True, eq=False)
@@ -181,25 +216,44 @@ class Counts:
     """JSON-able description (the dataset's metadata, or how the counts were collected)."""
 
     def __post_init__(self) -> None:
-        every = _count_table(self.every_visit, name="every_visit")
-        first = _count_table(self.first_visit, name="first_visit")
+        owned = _OWNED.get()
+        every = _count_table(self.every_visit, name="every_visit", copy=not owned)
+        first = _count_table(self.first_visit, name="first_visit", copy=not owned)
         if first.shape != every.shape:
             raise ValueError(
                 f"first_visit must have the shape of every_visit {every.shape}, got {first.shape}"
             )
         n_episodes = check_int(self.n_episodes, name="n_episodes", minimum=0)
-        if np.any(first > every):
-            s, a = np.argwhere(first > every)[0]
-            raise ValueError(
-                f"first_visit must be <= every_visit entrywise, got {first[s, a]} > {every[s, a]} at "
-                f"(s, a) = ({s}, {a})"
-            )
-        per_state = first.sum(axis=1)
+        if n_episodes > _INT64_MAX:
+            raise ValueError(f"n_episodes must fit in int64, got {n_episodes}")
+        total = _exact_sum(every)
+        if total > _INT64_MAX:
+            raise ValueError(f"every_visit counts {total} transitions in all, more than int64 holds")
+        rows = max(1, _CHECK_BLOCK // max(1, every.shape[1]))  # blocks: no table-sized temporary
+        for i in range(0, every.shape[0], rows):
+            over = first[i : i + rows] > every[i : i + rows]
+            if over.any():
+                s, a = np.argwhere(over)[0]
+                s += i
+                raise ValueError(
+                    f"first_visit must be <= every_visit entrywise, got {first[s, a]} > {every[s, a]} at "
+                    f"(s, a) = ({s}, {a})"
+                )
+        per_state = first.sum(axis=1)  # <= every_visit's row sums: no overflow
         if per_state.size and int(per_state.max()) > n_episodes:
             s = int(np.argmax(per_state))
             raise ValueError(
                 f"first_visit counts state {s} first visited in {int(per_state[s])} episodes, more than "
                 f"n_episodes={n_episodes}"
+            )
+        # A state visited at all was first visited in some episode.
+        unseen = (per_state == 0) & (every.sum(axis=1) > 0)  # row sums fit: the total does
+        if unseen.any():
+            s = int(np.flatnonzero(unseen)[0])
+            raise ValueError(
+                f"every_visit counts state {s} ({int(every[s].sum())} visits) but first_visit never "
+                "counts its first visit: impossible counts (every visited state has a first visit, in "
+                "one of n_episodes episodes)"
             )
         if not isinstance(self.metadata, dict):
             raise TypeError(f"metadata must be a dict, got {describe(self.metadata)}")
@@ -248,10 +302,13 @@ class Counts:
             metadata = parts[0].metadata
         else:
             metadata = {"parts": [m for p in parts for m in _parts_of(p.metadata)]}
+        n_episodes = sum(p.n_episodes for p in parts)
+        if n_episodes > _INT64_MAX:
+            raise ValueError(f"the parts hold {n_episodes} episodes in all, more than int64 holds")
         return Counts(
-            every_visit=np.sum([p.every_visit for p in parts], axis=0, dtype=np.int64),
-            first_visit=np.sum([p.first_visit for p in parts], axis=0, dtype=np.int64),
-            n_episodes=sum(p.n_episodes for p in parts),
+            every_visit=_add_tables([p.every_visit for p in parts], name="every_visit"),
+            first_visit=_add_tables([p.first_visit for p in parts], name="first_visit"),
+            n_episodes=n_episodes,
             metadata=metadata,
         )
 
@@ -260,6 +317,12 @@ class Counts:
         if not isinstance(other, Counts):
             return NotImplemented
         return Counts.total([self, other])
+
+    def __radd__(self, other: object) -> Counts:
+        """``0 + counts`` is ``counts``, so ``sum([c1, c2, ...])`` works."""
+        if isinstance(other, int) and not isinstance(other, bool) and other == 0:
+            return self
+        return NotImplemented
 
     # -- sizes -------------------------------------------------------------------------
     @property
@@ -280,7 +343,7 @@ class Counts:
     @property
     def n_transitions(self) -> int:
         """The number of transitions ``T`` counted (the sum of :attr:`every_visit`)."""
-        return int(self.every_visit.sum())
+        return _exact_sum(self.every_visit)
 
     def table(self, *, first_visit: bool = False) -> np.ndarray:
         """``(S, A)`` int64: :attr:`first_visit` if ``first_visit`` else :attr:`every_visit`."""
@@ -363,11 +426,16 @@ class Counts:
             archive.check_table(2 * S * A, what="two (n_states, n_actions) count tables")
             every = archive.read_array("every_visit", (S, A), kind="u")
             first = archive.read_array("first_visit", (S, A), kind="u")
+            # The tables were just read into arrays nobody else holds: no second copy, so
+            # the peak stays within max_bytes.
+            token = _OWNED.set(True)
             try:
                 counts = Counts(every_visit=every, first_visit=first, n_episodes=E,
                                 metadata=archive.header.get("metadata", {}))
             except (TypeError, ValueError) as exc:
                 raise DatasetError(f"{archive.path!r} holds inconsistent counts: {exc}") from exc
+            finally:
+                _OWNED.reset(token)
             if counts.n_transitions != T:
                 raise DatasetError(
                     f"{archive.path!r}: header n_transitions is {T} but the counts sum to "

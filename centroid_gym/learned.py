@@ -332,7 +332,9 @@ class LearnedCentroid:
 
         Raises:
             ValueError, TypeError: on arrays of the wrong shape, NaN or infinite
-                observations, actions out of range, or too few rows for the split.
+                observations, a column whose mean or spread overflows float64 (or whose
+                standardised values overflow the network's float32), actions out of
+                range, or too few rows for the split.
         """
         import torch
 
@@ -360,9 +362,19 @@ class LearnedCentroid:
                 "least one row in each split (more data, or val_fraction=0)"
             )
         val_idx, train_idx = order[:n_val], order[n_val:]
-        mean = X[train_idx].mean(axis=0)
-        scale = X[train_idx].std(axis=0)
+        with np.errstate(over="ignore", invalid="ignore"):
+            mean = X[train_idx].mean(axis=0)
+            scale = X[train_idx].std(axis=0)
+        bad = ~(np.isfinite(mean) & np.isfinite(scale))
+        if bad.any():  # an inf scale would silently drop the feature, an inf mean give NaN
+            i = int(np.flatnonzero(bad)[0])
+            raise ValueError(
+                f"obs column {i} has a mean or spread beyond float64's range (values up to "
+                f"{np.abs(X[:, i]).max():g}): rescale the observations"
+            )
         scale = np.where(scale > 1e-12, scale, 1.0)
+        with np.errstate(over="ignore"):
+            _check_float32((X - mean) / scale, what="obs")
 
         with _threads(self.n_threads), torch.random.fork_rng(devices=[]):
             torch.manual_seed(self.seed)
@@ -431,14 +443,29 @@ class LearnedCentroid:
         return X, single
 
     def log_policy(self, obs: Any) -> np.ndarray:
-        """``log pi_theta(a | obs)``: ``(n, A)`` for ``obs: (n, d)``, ``(A,)`` for ``(d,)``."""
+        """``log pi_theta(a | obs)``: ``(n, A)`` for ``obs: (n, d)``, ``(A,)`` for ``(d,)``.
+
+        Raises:
+            ValueError: on an observation so far from the training data that the
+                float32 network cannot evaluate it (its standardised value, or the
+                logits, overflow float32), naming the row.
+        """
         import torch
 
         self._check_fitted()
         X, single = self._batch(obs)
+        with np.errstate(over="ignore"):
+            Z = (X - self.mean_) / self.scale_
+        _check_float32(Z, what="obs")
         with _threads(self.n_threads), torch.no_grad():
-            logits = self.policy_(torch.as_tensor((X - self.mean_) / self.scale_, dtype=torch.float32))
-            out = torch.log_softmax(logits.double(), dim=1).numpy()
+            logits = self.policy_(torch.as_tensor(Z, dtype=torch.float32)).double()
+            out = torch.log_softmax(logits, dim=1).numpy()
+        if not np.all(np.isfinite(out)):
+            t = int(np.flatnonzero(~np.isfinite(out).all(axis=1))[0])
+            raise ValueError(
+                f"obs row {t} is too far from the training data for the float32 network: its "
+                "logits overflow (the policy, and every reward, would be NaN)"
+            )
         return out[0] if single else out
 
     def predict_proba(self, obs: Any) -> np.ndarray:
@@ -476,13 +503,25 @@ class LearnedCentroid:
             return float(table[int(a)])
         if a.shape != (table.shape[0],):
             raise ValueError(f"action must have shape ({table.shape[0]},), got shape {a.shape}")
-        if a.min() < 0 or a.max() >= self.n_actions_:
+        if a.size and (a.min() < 0 or a.max() >= self.n_actions_):
             raise ValueError(f"action must lie in [0, {self.n_actions_}), got {a.min()}..{a.max()}")
         return table[np.arange(table.shape[0]), a]
 
     def __repr__(self) -> str:
         fitted = f", fitted on {self.n_features_} features" if hasattr(self, "policy_") else ""
         return f"LearnedCentroid(model={self.model!r}, pi_min={self.pi_min:g}, hidden={self.hidden}{fitted})"
+
+
+def _check_float32(Z: np.ndarray, *, what: str) -> None:
+    """Refuse standardised inputs that float32 cannot hold (they would become inf, and
+    the network's output NaN)."""
+    big = ~(np.abs(Z) <= np.finfo(np.float32).max)
+    if big.any():
+        t, i = np.argwhere(big)[0]
+        raise ValueError(
+            f"{what} row {t}, column {i} lies beyond the float32 range of the network once "
+            f"standardised ({Z[t, i]:g}): the rewards would be NaN"
+        )
 
 
 def _mlp(d: int, hidden: tuple[int, ...], n_out: int) -> Any:
@@ -638,6 +677,11 @@ class LearnedCentroidReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
         # Integers only: a float would be truncated to another action, a bool read as 0 or 1.
         a = np.array([check_action(action)], dtype=np.int64) - self._a0
         r = float(np.asarray(self._fn(self._obs, a)).reshape(()))
+        if not math.isfinite(r):  # never hand an agent a NaN or infinite reward
+            raise ValueError(
+                f"reward(obs, action) returned {r} for action {int(a[0]) + self._a0} at obs "
+                f"{self._obs[0].tolist()}"
+            )
         obs, original, terminated, truncated, info = self.env.step(action)
         info["original_reward"] = original
         self._obs = np.asarray(obs, dtype=np.float64).reshape(1, -1)

@@ -116,13 +116,38 @@ def policy_from_occupancy(d: np.ndarray) -> np.ndarray:
         return np.where(mass > 0, d / np.where(mass > 0, mass, 1.0), uniform)
 
 
-def min_expected_cost(mdp: TabularMDP, cost: Any) -> float:
-    """The smallest ``V^pi(mu0; c)`` over all policies (to explain an infeasible budget)."""
+def _min_cost_policy(mdp: TabularMDP, cost: Any) -> tuple[np.ndarray, float]:
+    """A policy of smallest ``V^pi(mu0; c)`` and that value, evaluated exactly.
+
+    An unconstrained MDP: value iteration on ``-c`` brought to unit scale (its tolerance
+    is relative to the values, so costs of ``1e-8`` beside ``1`` keep their digits; an LP's
+    absolute tolerances would not), then the greedy policy's own cost by an exact solve.
+    """
+    from centroid_gym.planning import greedy_policy, value_iteration
+
     a_ub, _ = cost_constraint(mdp, cost, 0.0)
-    A_eq, b_eq = flow_constraints(mdp)
-    x = solve_lp(a_ub, A_eq=A_eq, b_eq=b_eq)
-    assert x is not None  # the flow polytope is never empty
-    return float(a_ub @ x) / (1.0 - mdp.gamma)
+    c = a_ub.reshape(mdp.n_states, mdp.n_actions)
+    _, Q = value_iteration(mdp, -c * _unit_scale(c))
+    pi = greedy_policy(Q, atol=0.0)
+    return pi, _start_cost(mdp, pi, c)
+
+
+def _start_cost(mdp: TabularMDP, pi: np.ndarray, c: np.ndarray) -> float:
+    """``V^pi(mu0; c)``, evaluated by the exact solve of :func:`policy_evaluation`."""
+    from centroid_gym.planning import policy_evaluation
+
+    return float(np.asarray(mdp.initial) @ policy_evaluation(mdp, pi, c))
+
+
+def min_expected_cost(mdp: TabularMDP, cost: Any) -> float:
+    """The smallest ``V^pi(mu0; c)`` over all policies (to explain an infeasible budget):
+    the exact cost of a policy found by value iteration, accurate relative to the cost's
+    own scale."""
+    return _min_cost_policy(mdp, cost)[1]
+
+
+#: Relative slack on the budget when the returned policy's cost is checked.
+_BUDGET_RTOL = 1e-9
 
 
 def constrained_plan(mdp: TabularMDP, reward: Any, cost: Any, budget: Any) -> np.ndarray:
@@ -133,9 +158,16 @@ def constrained_plan(mdp: TabularMDP, reward: Any, cost: Any, budget: Any) -> np
     program is solved with the objective and the cost row rescaled to unit magnitude,
     so the result does not depend on the scale of ``reward`` or ``cost``.
 
+    The returned policy's cost is then evaluated exactly: the solver's tolerances are
+    absolute, so with costs of very different sizes (``1e-8`` beside ``1``) it can accept
+    a point over a small budget. If the policy exceeds the budget (beyond a relative
+    ``1e-9``), its occupancy is mixed with that of a least-cost policy just enough to meet
+    the budget (occupancies form a convex set and the cost is linear in them), or, if even
+    the least-cost policy exceeds it, the budget is refused.
+
     Raises:
         ValueError: if no policy meets the budget (the message gives the smallest
-            achievable expected cost).
+            achievable expected cost, evaluated exactly).
     """
     r = check_reward(reward, mdp.n_states, mdp.n_actions)
     a_ub, b_ub = cost_constraint(mdp, cost, budget)
@@ -151,11 +183,25 @@ def constrained_plan(mdp: TabularMDP, reward: Any, cost: Any, budget: Any) -> np
         A_ub=sp.csr_array(a_ub[None, :] * c_scale),
         b_ub=np.array([b_ub * c_scale]),
     )
-    if x is None:
-        best = min_expected_cost(mdp, cost)
+    k = float(budget)
+    if x is not None:
+        pi = policy_from_occupancy(x.reshape(mdp.n_states, mdp.n_actions))
+        c = a_ub.reshape(mdp.n_states, mdp.n_actions)
+        J = _start_cost(mdp, pi, c)
+        if J <= k * (1.0 + _BUDGET_RTOL):
+            return pi
+    pi_min, best = _min_cost_policy(mdp, cost)
+    if x is None or best > k * (1.0 + _BUDGET_RTOL):
         raise ValueError(
-            f"budget {float(budget):.6g} is infeasible: no policy has an expected discounted "
+            f"budget {k:.6g} is infeasible: no policy has an expected discounted "
             f"cost below {best:.6g} from the start distribution"
         )
-    return policy_from_occupancy(x.reshape(mdp.n_states, mdp.n_actions))
+    # The solver's point is over the budget by its tolerance: move its occupancy towards
+    # the least-cost one, aiming just inside the budget.
+    from centroid_gym.planning import occupancy
+
+    target = max(best, k * (1.0 - _BUDGET_RTOL))
+    lam = 1.0 if J <= best else min(1.0, (J - target) / (J - best))
+    d = (1.0 - lam) * occupancy(mdp, pi) + lam * occupancy(mdp, pi_min)
+    return policy_from_occupancy(d)
 

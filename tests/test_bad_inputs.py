@@ -691,7 +691,7 @@ def _sweep_job(job: dict) -> dict:
     return dict(job)
 
 
-COUNTS = cg.Counts(every_visit=[[1, 0], [0, 1]], first_visit=[[1, 0], [0, 0]], n_episodes=1)
+COUNTS = cg.Counts(every_visit=[[1, 0], [0, 1]], first_visit=[[1, 0], [0, 1]], n_episodes=1)
 
 CASES += [
     # A negative action would index another action's reward; a float or bool action be cast.

@@ -63,7 +63,8 @@ def test_file_is_a_plain_archive_without_pickles(tmp_path):
         header = json.loads(zf.read("header.json"))
         names = sorted(zf.namelist())
     assert names == ["counts.npy", "header.json", "policy.npy", "reward.npy", "support.npy"]
-    assert header["format"] == "centroid-gym.centroid" and header["schema_version"] == 1
+    assert header["format"] == "centroid-gym.centroid" and header["schema_version"] == 2
+    assert header["source"] == {}  # DEMOS name no environment
     assert (header["n_states"], header["n_actions"], header["model"]) == (4, 3, "birl")
     with np.load(tmp_path / "c.npz", allow_pickle=False) as z:  # numpy reads it without pickle
         np.testing.assert_array_equal(z["reward"], c.reward)
@@ -89,7 +90,7 @@ def _arrays(**changes):
     ("header", "arrays", "fragment"),
     [
         (_header(format="centroid-gym.demonstrations"), _arrays(), "is not a centroid file"),
-        (_header(schema_version=2), _arrays(), "schema version 2"),
+        (_header(schema_version=3), _arrays(), "schema version 3"),
         (_header(n_states=3), _arrays(), "must be a float64 array of shape (3, 2)"),
         (_header(n_states=10**12, n_actions=10**6), _arrays(), "max_bytes"),
         (_header(), _arrays(support=np.array([2, 0], np.uint8)), "must hold 0 or 1 only"),

@@ -11,6 +11,7 @@ better the approximation and the more demonstrations the counts need.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from typing import Any, SupportsFloat
 
@@ -84,7 +85,15 @@ def uniform_edges(low: Any, high: Any, bins: Any) -> list[np.ndarray]:
         d = int(np.flatnonzero(lo >= hi)[0])
         raise ValueError(f"low must be < high in every dimension, got [{lo[d]}, {hi[d]}] in dimension {d}")
     counts = _check_bins(bins, lo.size)
-    return [np.linspace(lo[d], hi[d], int(counts[d]) + 1) for d in range(lo.size)]
+    edges = [np.linspace(lo[d], hi[d], int(counts[d]) + 1) for d in range(lo.size)]
+    for d, e in enumerate(edges):
+        if np.any(np.diff(e) <= 0):  # bins narrower than the spacing of floats there
+            raise ValueError(
+                f"dimension {d} cannot be cut into {int(counts[d])} bins: [{lo[d]!r}, {hi[d]!r}] is too "
+                f"narrow for float64 at that magnitude ({int(np.sum(np.diff(e) <= 0))} edges would "
+                "repeat); use fewer bins or a wider range"
+            )
+    return edges
 
 
 def quantile_edges(observations: Any, bins: Any) -> list[np.ndarray]:
@@ -112,8 +121,14 @@ def quantile_edges(observations: Any, bins: Any) -> list[np.ndarray]:
     edges = []
     for d in range(obs.shape[1]):
         e = np.unique(np.quantile(obs[:, d], np.linspace(0.0, 1.0, int(counts[d]) + 1)))
-        if e.size < 2:  # a constant dimension: one bin around its value
-            e = np.array([e[0] - 0.5, e[0] + 0.5])
+        if e.size < 2:  # a constant dimension: one bin around its value, wider than its ulp
+            w = max(0.5, 4.0 * float(np.spacing(abs(e[0]))))
+            e = np.array([e[0] - w, e[0] + w])
+            if not (np.all(np.isfinite(e)) and e[0] < e[1]):
+                raise ValueError(
+                    f"observations are constant in dimension {d} at {obs[0, d]!r}, too close to the "
+                    "largest float for a bin around it"
+                )
         edges.append(e)
     return edges
 
@@ -185,7 +200,14 @@ class DiscretizeObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
             raise TypeError(f"terminal_state must be a bool, got {describe(terminal_state)}")
         self._shape = tuple(e.size - 1 for e in self._edges)
         self._inner = [e[1:-1] for e in self._edges]  # searchsorted on these clips for free
-        self._n_cells = int(np.prod(self._shape))
+        n_cells = math.prod(self._shape)  # Python ints: np.prod would wrap around int64
+        if n_cells + int(bool(terminal_state)) > np.iinfo(np.int64).max:
+            raise ValueError(
+                f"the grid of bins {list(self._shape)} has {n_cells} cells"
+                f"{' plus the terminal state' if terminal_state else ''}, more than a Discrete space "
+                f"(int64) can number ({np.iinfo(np.int64).max}): use fewer bins or dimensions"
+            )
+        self._n_cells = int(n_cells)
         self._terminal = bool(terminal_state)
         self.observation_space = spaces.Discrete(self._n_cells + int(self._terminal))
 
