@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import stat
 import zipfile
 from collections.abc import Collection, Mapping
@@ -35,6 +36,7 @@ __all__ = [
     "DEFAULT_COMPRESS_LEVEL",
     "DEFAULT_MAX_BYTES",
     "MAX_HEADER_BYTES",
+    "MAX_HEADER_VALUES",
     "ArchiveReader",
     "DatasetError",
     "compress_level",
@@ -45,12 +47,33 @@ __all__ = [
 
 #: The largest ``header.json`` a file may hold (metadata included), in bytes.
 MAX_HEADER_BYTES = 16 * 2**20
+#: The most JSON values (lists, dicts and scalars; dict keys not counted) a header may
+#: hold, metadata included: 16 MiB of ``{}`` would otherwise build millions of objects.
+MAX_HEADER_VALUES = 100_000
+#: The most values of a whole header: the metadata's and the library's own fields.
+_HEADER_VALUES = MAX_HEADER_VALUES + 1000
+#: A JSON string literal (with its escapes): skipped when the header's values are counted.
+_JSON_STRING = re.compile(rb'"(?:[^"\\]|\\.)*"')
+#: An empty list or dict (it holds no value).
+_JSON_EMPTY = re.compile(rb"[\[{]\s*[\]}]")
+
+
+def _count_json_values(raw: bytes) -> int:
+    """The number of values in the JSON text ``raw`` (lists, dicts and scalars; dict keys
+    not counted), without parsing it: every value but the outermost either follows a
+    comma or is the first one of a non-empty list or dict. Exact for valid JSON."""
+    bare = _JSON_STRING.sub(b'""', raw)  # brackets and commas inside strings do not count
+    opens = bare.count(b"[") + bare.count(b"{")
+    n_empty = _JSON_EMPTY.subn(b"0", bare)[1]  # a count, without a list of the matches
+    return 1 + bare.count(b",") + opens - n_empty
 #: The default bound on the bytes of all arrays a file may make the loader allocate.
 DEFAULT_MAX_BYTES = 8 * 2**30
 #: The bytes a ``.npy`` version 1.0 header may take beyond its array data.
 _NPY_HEADER_MAX = 10 + 2**16
 #: Members are read in chunks of this many bytes (bounds the loader's transient memory).
 _READ_CHUNK = 2**24
+#: Narrow members (widened to int64 as they are read) are read in chunks of this many bytes.
+_WIDEN_CHUNK = 2**18
 
 
 class DatasetError(ValueError):
@@ -230,11 +253,21 @@ class ArchiveReader:
             with self._zf.open(info) as fh:
                 # No more than declared: zipfile inflates up to the size asked for.
                 raw = fh.read(info.file_size)
-            header = json.loads(raw.decode("utf-8"))
+            # Count the values before parsing (every value but the first follows a comma
+            # or opens a container), so a header of millions of tiny objects is never built.
+            n_values = _count_json_values(raw)
+            if n_values <= _HEADER_VALUES:
+                header = json.loads(raw.decode("utf-8"))
         except (UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise DatasetError(f"{self.path!r}: header.json is not valid JSON: {exc}") from exc
         except Exception as exc:  # a bad CRC, a broken deflate stream, ...
             raise DatasetError(f"{self.path!r} is corrupted: {type(exc).__name__}: {exc}") from exc
+        if n_values > _HEADER_VALUES:
+            raise DatasetError(
+                f"{self.path!r}: header.json holds {n_values} JSON values, more than the limit of "
+                f"{_HEADER_VALUES} ({MAX_HEADER_VALUES} for the metadata, the rest for the header's own "
+                "fields)"
+            )
         if not isinstance(header, dict) or header.get("format") != format_name:
             found = header.get("format") if isinstance(header, dict) else header
             raise DatasetError(
@@ -316,19 +349,37 @@ class ArchiveReader:
                         f"{self.path!r}: member {member} must be {what} array of shape {tuple(shape)} "
                         f"(length {count}), got dtype {dtype} and shape {got_shape}"
                     )
+                try:
+                    data_start = fh.tell()
+                except (OSError, AttributeError):  # pragma: no cover - an unseekable archive
+                    data_start = None
+                if data_start is not None and info.file_size - data_start < count * dtype.itemsize:
+                    # The member's declared size cannot hold the array: truncated, and found
+                    # before the array is reserved.
+                    raise DatasetError(
+                        f"{self.path!r}: member {member} is truncated ({info.file_size - data_start} of "
+                        f"{count * dtype.itemsize} bytes)"
+                    )
                 self._budget -= widest
-                # uint64 is read straight into int64 (the same bytes): values >= 2^63 turn
-                # negative and fail the callers' range checks.
-                out = np.empty(shape, dtype="<i8" if dtype == np.dtype("<u8") else dtype)
-                view = memoryview(out).cast("B")
-                nbytes, pos = view.nbytes, 0
+                # 8-byte dtypes are read straight into the result (uint64 into int64, the
+                # same bytes: values >= 2^63 turn negative and fail the callers' range
+                # checks); narrower ones are widened chunk by chunk into it, so the peak is
+                # the int64 array plus one chunk, never a narrow copy of the whole member.
+                out = np.empty(shape, dtype=np.int64 if kind == "u" else np.float64)
+                flat = out.reshape(-1)
+                nbytes, pos, item = count * dtype.itemsize, 0, dtype.itemsize
+                view = memoryview(out).cast("B") if dtype.itemsize == 8 else None
+                step = _READ_CHUNK if view is not None else _WIDEN_CHUNK - _WIDEN_CHUNK % item
                 while pos < nbytes:
-                    chunk = fh.read(min(_READ_CHUNK, nbytes - pos))
-                    if not chunk:
+                    chunk = fh.read(min(step, nbytes - pos))  # short only at the end of the member
+                    if not chunk or len(chunk) % item:
                         raise DatasetError(
                             f"{self.path!r}: member {member} is truncated ({pos} of {nbytes} bytes)"
                         )
-                    view[pos : pos + len(chunk)] = chunk
+                    if view is not None:
+                        view[pos : pos + len(chunk)] = chunk
+                    else:
+                        flat[pos // item : (pos + len(chunk)) // item] = np.frombuffer(chunk, dtype=dtype)
                     pos += len(chunk)
                 if fh.read(1):  # also completes the checksum test of the member
                     raise DatasetError(f"{self.path!r}: member {member} has bytes after its array")
@@ -338,7 +389,7 @@ class ArchiveReader:
             raise  # out of memory is the machine's limit, not a corrupted file
         except Exception as exc:  # a bad CRC, a broken deflate stream, a bad npy header, ...
             raise DatasetError(f"{self.path!r} is corrupted: {type(exc).__name__}: {exc}") from exc
-        return out if out.dtype.itemsize == 8 else out.astype(np.int64)
+        return out
 
     def close(self) -> None:
         """Close the file."""

@@ -34,7 +34,7 @@ try:  # advisory locks mark the temporary files of live writers (POSIX only)
 except ImportError:  # pragma: no cover - Windows
     fcntl = None  # type: ignore[assignment]
 
-__all__ = ["STALE_TEMP_SECONDS", "TEMP_SUFFIX", "atomic_open", "temp_pattern"]
+__all__ = ["STALE_TEMP_SECONDS", "TEMP_SUFFIX", "atomic_open", "check_writable", "temp_pattern"]
 
 #: The ending of every temporary file the package writes.
 TEMP_SUFFIX = ".centroid-gym-tmp"
@@ -110,25 +110,9 @@ def _keep_owner(fd: int, st: os.stat_result) -> None:
             os.fchown(fd, -1, st.st_gid)
 
 
-@contextlib.contextmanager
-def atomic_open(path: str | os.PathLike[str], mode: str = "wb", *, fsync: bool = False) -> Iterator[IO[Any]]:
-    """Open a temporary file beside ``path`` for writing; when the block ends without an
-    exception, rename it over ``path``, else remove it.
-
-    Args:
-        path: the file to write: absent, a regular file or a symbolic link to one (then
-            its target is written). Its folder must exist.
-        mode: ``"wb"`` or ``"w"`` (text, UTF-8).
-        fsync: flush the data and the folder entry to disk (for datasets).
-
-    Raises:
-        ValueError: if ``path`` is empty, names a folder, a FIFO, a device or a socket,
-            or is a symbolic link that does not resolve.
-        FileNotFoundError, NotADirectoryError: if the folder of ``path`` does not exist.
-        PermissionError: if the folder is not writable.
-    """
-    if mode not in ("w", "wb"):
-        raise ValueError(f"mode must be 'w' or 'wb', got {mode!r}")
+def _check_target(path: Any) -> tuple[str, str, str, str, os.stat_result | None]:
+    """``(path, target, folder, name, stat or None)`` of the file :func:`atomic_open` replaces, after
+    its checks (the errors of :func:`atomic_open`)."""
     if not isinstance(path, str | os.PathLike):
         raise TypeError(f"path must be a str or os.PathLike, got {type(path).__name__} {path!r}")
     path = os.fspath(path)
@@ -153,6 +137,38 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "wb", *, fsync: bool =
         )
     if not os.path.isdir(folder):
         raise FileNotFoundError(f"cannot write {path!r}: the folder {folder!r} does not exist")
+    return path, target, folder, name, st
+
+
+def check_writable(path: str | os.PathLike[str]) -> None:
+    """Refuse, before any work is done, a ``path`` that :func:`atomic_open` would refuse
+    (the same errors), or whose folder this process may not write in
+    (``PermissionError``). Nothing is created."""
+    path, _, folder, _, _ = _check_target(path)
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise PermissionError(f"cannot write {path!r}: the folder {folder!r} is not writable")
+
+
+@contextlib.contextmanager
+def atomic_open(path: str | os.PathLike[str], mode: str = "wb", *, fsync: bool = False) -> Iterator[IO[Any]]:
+    """Open a temporary file beside ``path`` for writing; when the block ends without an
+    exception, rename it over ``path``, else remove it.
+
+    Args:
+        path: the file to write: absent, a regular file or a symbolic link to one (then
+            its target is written). Its folder must exist.
+        mode: ``"wb"`` or ``"w"`` (text, UTF-8).
+        fsync: flush the data and the folder entry to disk (for datasets).
+
+    Raises:
+        ValueError: if ``path`` is empty, names a folder, a FIFO, a device or a socket,
+            or is a symbolic link that does not resolve.
+        FileNotFoundError, NotADirectoryError: if the folder of ``path`` does not exist.
+        PermissionError: if the folder is not writable.
+    """
+    if mode not in ("w", "wb"):
+        raise ValueError(f"mode must be 'w' or 'wb', got {mode!r}")
+    path, target, folder, name, st = _check_target(path)
     now = time.time()
     _remove_stale(folder, name, now=now)
     # A new file gets 0o666 minus the umask from the kernel, as with open(); a replaced

@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from centroid_gym._io import atomic_open
+from centroid_gym._io import atomic_open, check_writable
 from centroid_gym._progress import show_progress
 from centroid_gym.behavior import MODELS
 
@@ -182,6 +182,16 @@ def _write_text(path: str | os.PathLike[str], text: str) -> None:
     logger.info("wrote %s", path)
 
 
+def _check_out(path: str | None, option: str) -> None:
+    """Refuse an output path that the final write would refuse, before any work is done."""
+    if path is None:
+        return
+    try:
+        check_writable(path)
+    except (OSError, ValueError) as exc:
+        raise CLIError(f"{option}: {exc}") from None
+
+
 def _refuse(args: argparse.Namespace, names: Sequence[str], mode: str, why: str = "") -> None:
     """Refuse options that ``mode`` would ignore (those not at their defaults)."""
     given = [f"--{k.replace('_', '-')}" for k in names if getattr(args, k) != _TRANSFER_DEFAULTS.get(k)]
@@ -216,6 +226,7 @@ def _expert(spec: str, model: Any, temperature: float) -> np.ndarray:
 def _collect(args: argparse.Namespace) -> int:
     from centroid_gym.recording import collect
 
+    _check_out(args.out, "--out")
     kwargs = _json_kwargs(args.env_kwargs, "--env-kwargs")
     env = _make(args.env_id, kwargs, args.minigrid, args.layout_seed)
     model = _tabular(env, args.env_id, args.gamma)
@@ -253,6 +264,7 @@ def _estimate(args: argparse.Namespace) -> int:
     from centroid_gym.centroids import estimate_centroid
     from centroid_gym.data import Demonstrations
 
+    _check_out(args.out, "--out")
     demos = Demonstrations.load(args.file)
     c = estimate_centroid(demos, model=args.model, pi_min=args.pi_min, first_visit=args.first_visit)
     c.save(args.out)
@@ -376,6 +388,8 @@ def _run_seeds(
 
 
 def _transfer(args: argparse.Namespace) -> int:
+    _check_out(args.out, "--out")
+    _check_out(args.save_policy, "--save-policy")
     if args.centroid or args.demos:
         return _transfer_file(args)
     from centroid_gym.scenarios import markdown_table, summarize
@@ -406,6 +420,24 @@ def _load_centroid(args: argparse.Namespace) -> tuple[Any, str]:
     c = estimate_centroid(demos, model=args.model, pi_min=args.pi_min, first_visit=args.first_visit)
     source = demos.metadata.get("env_id") if isinstance(demos.metadata, dict) else None
     return c, f"{args.demos}" + (f" ({source})" if source else "")
+
+
+def _compare_source(source: dict, env: Any, label: str) -> None:
+    """Warn when the target is not the environment the centroid was estimated in: its
+    rewards are read by state index, which only means the same states in the same layout."""
+    from centroid_gym.centroids import source_of
+    from centroid_gym.recording import env_metadata
+
+    target = source_of(env_metadata(env))
+    if not source or not target or source == target:
+        return
+    def show(s: dict) -> str:
+        return f"{s['env_id']} {json.dumps(s.get('env_kwargs', {}), sort_keys=True)}"
+    logger.warning(
+        "warning: the centroid of %s was estimated on %s and is used on %s: its rewards are read by "
+        "state index, so this is a transfer only if the indices mean the same states in both",
+        label, show(source), show(target),
+    )
 
 
 def _train(args: argparse.Namespace, env: Any, mdp: Any, centroid: Any, cost: Any) -> np.ndarray:
@@ -444,6 +476,7 @@ def _transfer_file(args: argparse.Namespace) -> int:
     model = _tabular(env, args.target, gammas[0])
     S, A = model.mdp.n_states, model.mdp.n_actions
     _same_spaces((centroid.n_states, centroid.n_actions), (S, A), f"the centroid of {label}", args.target)
+    _compare_source(centroid.source, env, label)
     if args.target_start is not None and args.target_start >= S:
         raise CLIError(f"--target-start must be a state in [0, {S}), got {args.target_start}")
     cost = model.cost if args.budget is not None else None
@@ -486,6 +519,7 @@ def _transfer_file(args: argparse.Namespace) -> int:
 def _plot(args: argparse.Namespace) -> int:
     from centroid_gym.scenarios import get_scenario, plot_run, run_scenario
 
+    _check_out(args.out, "--out")
     sc = get_scenario(args.scenario)  # argparse offers only the scenarios with a grid
     wanted = [f"centroid-{sc.model}" if m == "centroid" else m for m in args.methods]
     run = run_scenario(sc, seed=args.seed, methods=sorted(set(wanted)), n_feasible=2)

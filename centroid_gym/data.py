@@ -23,6 +23,7 @@ import numpy as np
 
 from centroid_gym._archive import (
     DEFAULT_MAX_BYTES,
+    MAX_HEADER_VALUES,
     ArchiveReader,
     DatasetError,
     compress_level,
@@ -68,9 +69,18 @@ def _as_index_array(x: Any, *, name: str) -> np.ndarray:
 MAX_METADATA_DEPTH = 64
 
 
-def _check_json(value: Any, path: str, depth: int = 0) -> None:
-    """Refuse anything whose JSON round trip would not give back an equal value, and
-    nesting deeper than :data:`MAX_METADATA_DEPTH` (or a cycle)."""
+def _check_json(value: Any, path: str, depth: int = 0, seen: list[int] | None = None) -> None:
+    """Refuse anything whose JSON round trip would not give back an equal value,
+    nesting deeper than :data:`MAX_METADATA_DEPTH` (or a cycle), and more than
+    ``MAX_HEADER_VALUES`` values in all (what a file's header may hold)."""
+    if seen is None:
+        seen = [0]
+    seen[0] += 1
+    if seen[0] > MAX_HEADER_VALUES:
+        raise ValueError(
+            f"metadata must hold at most {MAX_HEADER_VALUES} values (lists, dicts and scalars), "
+            f"got more by {path[:80]}"
+        )
     if depth > MAX_METADATA_DEPTH:
         raise ValueError(
             f"metadata must nest at most {MAX_METADATA_DEPTH} lists or dicts deep (or it contains "
@@ -86,13 +96,13 @@ def _check_json(value: Any, path: str, depth: int = 0) -> None:
         return
     if isinstance(value, list):
         for i, item in enumerate(value):
-            _check_json(item, f"{path}[{i}]", depth + 1)
+            _check_json(item, f"{path}[{i}]", depth + 1, seen)
         return
     if isinstance(value, dict):
         for key, item in value.items():
             if not isinstance(key, str):
                 raise TypeError(f"metadata must be JSON: {path} has the non-string key {key!r}")
-            _check_json(item, f"{path}[{key!r}]", depth + 1)
+            _check_json(item, f"{path}[{key!r}]", depth + 1, seen)
         return
     raise TypeError(
         f"metadata must be JSON (dict, list, str, int, float, bool, None, or numpy scalars): {path} is "

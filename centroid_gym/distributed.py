@@ -31,7 +31,7 @@ from centroid_gym._checks import check_bool, check_int, describe
 from centroid_gym._progress import show_progress
 from centroid_gym.counts import Counts
 from centroid_gym.data import Demonstrations, _check_json
-from centroid_gym.recording import collect, env_metadata
+from centroid_gym.recording import check_horizon, collect, env_metadata
 from centroid_gym.states import StateFn
 from centroid_gym.sweep import _check_options, import_ray, ray_map
 
@@ -155,8 +155,6 @@ def collect_shards(
     backend, address, workers = _check_options(backend, address, workers)
     plan = shard_plan(n_episodes, seed=seed, episodes_per_shard=episodes_per_shard)
     max_retries = check_int(max_retries, name="max_retries", minimum=0)
-    if horizon is not None:
-        horizon = check_int(horizon, name="horizon", minimum=1)
     if not isinstance(counts, bool):
         raise TypeError(f"counts must be a bool, got {describe(counts)}")
     shown = show_progress(progress)  # the library's rule: None shows a bar on a terminal only
@@ -167,6 +165,7 @@ def collect_shards(
         _check_json(metadata, "metadata")
     if not isinstance(env, gym.Env):
         raise TypeError(f"env must be a gymnasium.Env, got {describe(env)}")
+    horizon = check_horizon(env, horizon)
     options = {"horizon": horizon, "state_fn": state_fn, "n_states": n_states, "deterministic": deterministic}
 
     from tqdm.auto import tqdm

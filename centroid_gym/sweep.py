@@ -44,6 +44,7 @@ One progress bar counts the jobs done out of the total, and the failures.
 from __future__ import annotations
 
 import argparse
+import copy
 import hashlib
 import json
 import math
@@ -51,6 +52,7 @@ import os
 import re
 import time
 import traceback
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -169,10 +171,14 @@ def _run_job(fn: Callable[[dict], Any], job: dict) -> dict[str, Any]:
     """Run one job; every exception becomes a failed record (runs on the worker)."""
     t0 = time.perf_counter()
     try:
-        out = fn(job)
+        out = fn(copy.deepcopy(job))  # a function that mutates its job leaves the record's intact
         if not isinstance(out, Mapping):
             raise TypeError(f"the job function must return a dict, got {describe(out)}")
-        result = json.loads(json.dumps(out, sort_keys=True))  # JSON-able, and canonical
+        try:  # JSON-able (standard JSON: no NaN or infinity), and canonical
+            result = json.loads(json.dumps(out, sort_keys=True, allow_nan=False))
+        except ValueError as exc:
+            raise ValueError(f"the job function's result must be standard JSON (no NaN or infinity): {exc}"
+                             ) from None
         return {"status": "done", "result": result, "error": None, "traceback": None,
                 "seconds": time.perf_counter() - t0}
     except Exception as exc:
@@ -194,12 +200,42 @@ def _read_record(path: Path, fn_name: str, key: str, job: dict) -> dict | None:
         return None  # unreadable: computed again (records are written whole, so rare)
     if not isinstance(record, dict) or record.get("status") != "done" or "result" not in record:
         return None
+    version_ = record.get("version")
+    if isinstance(version_, int) and not isinstance(version_, bool) and version_ > _RECORD_VERSION:
+        raise ValueError(
+            f"out_dir record {str(path)!r} was written by a newer version of the sweep runner (record "
+            f"version {version_}; this one reads up to {_RECORD_VERSION}): upgrade, or use another out_dir"
+        )
     if record.get("job") != job or record.get("fn") != fn_name:
         raise ValueError(
             f"out_dir holds a record {path.name} of another sweep (fn {record.get('fn')!r}, job "
             f"{record.get('job')!r}) under the key of job {job!r} of {fn_name}: use another out_dir"
         )
+    seconds = record.get("seconds", 0.0)
+    problem = None
+    if version_ != _RECORD_VERSION or isinstance(version_, bool):
+        problem = f"version {version_!r} (expected {_RECORD_VERSION})"
+    elif record.get("key") != key:
+        problem = f"key {record.get('key')!r} (expected {key!r})"
+    elif not isinstance(record["result"], dict) or not _standard_json(record["result"]):
+        problem = f"result {describe(record['result'])} (expected a standard JSON object)"
+    elif (isinstance(seconds, bool) or not isinstance(seconds, int | float) or not math.isfinite(seconds)
+          or seconds < 0):
+        problem = f"seconds {seconds!r} (expected a finite number >= 0)"
+    if problem is not None:
+        warnings.warn(f"out_dir record {str(path)!r} is not a valid record ({problem}): the job is run again",
+                      RuntimeWarning, stacklevel=3)
+        return None
     return record
+
+
+def _standard_json(value: Any) -> bool:
+    """Whether ``value`` is standard JSON (no NaN or infinity)."""
+    try:
+        json.dumps(value, allow_nan=False)
+    except ValueError:
+        return False
+    return True
 
 
 def _write_record(path: Path, fn_name: str, key: str, job: dict, record: dict) -> None:
@@ -228,7 +264,10 @@ def _connect(address: str | None, workers: int | None) -> Any:
         if address is None:  # a fresh local instance, never someone else's
             ray.init(address="local", num_cpus=workers, include_dashboard=False, log_to_driver=True)
         else:
-            ray.init(address=address, log_to_driver=True)
+            try:
+                ray.init(address=address, log_to_driver=True)
+            except ConnectionError as exc:  # no cluster there: a bad address, as a malformed one is
+                raise ValueError(f"address={address!r} reaches no Ray cluster: {exc}") from exc
     return ray
 
 

@@ -63,3 +63,15 @@ def nap(job: dict) -> dict:
     start = time.time()
     time.sleep(job["s"])
     return {"start": start, "end": time.time()}
+
+
+def mutate(job: dict) -> dict:
+    """Changes the job it is given (a function's own business; the record must not see it)."""
+    x = job.pop("x")
+    job["seen"] = True
+    return {"y": x + 1}
+
+
+def not_a_number(job: dict) -> dict:
+    """A result that standard JSON cannot hold."""
+    return {"loss": float("nan"), "x": job["x"]}

@@ -254,7 +254,7 @@ def test_collect_maps_indices_to_spaces_with_offsets() -> None:
     # Policy index 1 is the env's action 0 (start -1): always move right, 0..5 or 1..5.
     pi = np.zeros((6, 3))
     pi[:, 1] = 1.0
-    d = cg.collect(OffsetChain(), pi, n_episodes=20, seed=2)
+    d = cg.collect(OffsetChain(), pi, n_episodes=20, seed=2, horizon=100)  # no time limit: H is required
     assert np.all(d.actions == 1) and np.all(d.final_states == 5) and d.terminated.all()
     for states, _ in d:
         assert states.tolist() == list(range(states[0], 5)) and states[0] in (0, 1)
