@@ -285,7 +285,7 @@ def test_metadata_is_bounded_in_values_in_memory_and_on_load(tmp_path):
     cg.Counts(every_visit=[[1]], first_visit=[[1]], n_episodes=1).save(path)
     _rewrite(path, {"metadata": many}, {})
     assert path.stat().st_size < 2 * 2**20  # a small file
-    with pytest.raises(DatasetError, match=r"header.json holds 1010[0-9]{2} JSON values, more than the limit"):
+    with pytest.raises(DatasetError, match=r"header.json holds 1010[0-9]{2} JSON values, more than"):
         cg.Counts.load(path)
 
 
