@@ -201,8 +201,9 @@ class Counts:
     Raises:
         ValueError, TypeError: naming the field, on tables that are not non-negative
             integer ``(S, A)`` arrays of one shape, first-visit counts above the
-            every-visit ones, a state first visited in more episodes than there are, or
-            metadata that is not JSON.
+            every-visit ones, a state first visited in more episodes than there are, a
+            state visited without a first visit, totals (or sums of parts) beyond int64,
+            or metadata that is not JSON (or of more than ``MAX_HEADER_VALUES`` values).
     """
 
     every_visit: np.ndarray

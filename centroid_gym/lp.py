@@ -184,18 +184,22 @@ def constrained_plan(mdp: TabularMDP, reward: Any, cost: Any, budget: Any) -> np
         b_ub=np.array([b_ub * c_scale]),
     )
     k = float(budget)
+    c = a_ub.reshape(mdp.n_states, mdp.n_actions)
+    # The slack: relative to the budget, and the round-off of the exact evaluation.
+    slack = k * _BUDGET_RTOL + 1e-12 * float(np.abs(c).max(initial=0.0)) / (1.0 - mdp.gamma)
     if x is not None:
         pi = policy_from_occupancy(x.reshape(mdp.n_states, mdp.n_actions))
-        c = a_ub.reshape(mdp.n_states, mdp.n_actions)
         J = _start_cost(mdp, pi, c)
-        if J <= k * (1.0 + _BUDGET_RTOL):
+        if J <= k + slack:
             return pi
     pi_min, best = _min_cost_policy(mdp, cost)
-    if x is None or best > k * (1.0 + _BUDGET_RTOL):
+    if best > k + slack:
         raise ValueError(
             f"budget {k:.6g} is infeasible: no policy has an expected discounted "
             f"cost below {best:.6g} from the start distribution"
         )
+    if x is None:  # the solver's tolerance refused a budget that the least cost meets
+        return pi_min
     # The solver's point is over the budget by its tolerance: move its occupancy towards
     # the least-cost one, aiming just inside the budget.
     from centroid_gym.planning import occupancy

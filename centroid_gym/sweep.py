@@ -31,7 +31,10 @@ Faults:
 * each job has a stable key (its ``"key"`` entry, else a hash of its canonical JSON);
   with ``out_dir``, a finished job's record is written atomically to
   ``out_dir/<key>.json`` as soon as it completes, and a rerun with the same ``out_dir``
-  skips the jobs already done (a killed driver resumes where it stopped);
+  skips the jobs already done (a killed driver resumes where it stopped); a record that
+  is not valid (another version, key, a result that is not a standard JSON object, bad
+  ``seconds``) is run again with a ``RuntimeWarning`` naming its file, and each call of
+  ``fn`` gets a copy of its job, so a function that mutates it cannot spoil its record;
 * a job that raises is reported as failed with its error (it is not retried: a
   deterministic function fails again), on both backends;
 * under Ray, a job whose worker process dies is retried up to ``max_retries`` times;
