@@ -305,6 +305,13 @@ def test_a_dataset_expert_runs_end_to_end(tmp_path: Path) -> None:
 
 def test_dataset_that_does_not_fit(tmp_path: Path) -> None:
     _lake_dataset(tmp_path / "demos.npz", 5)
+    (tmp_path / "exact.toml").write_text(
+        DATASET.replace("data/demos.npz", "demos.npz").replace(
+            '"centroid-opt",', '"centroid-opt", "centroid-exact",'
+        )
+    )
+    with pytest.raises(ScenarioFileError, match=r"methods\[1\]: 'centroid-exact' needs the expert's policy"):
+        load_scenario(tmp_path / "exact.toml", check_envs=False)
     (tmp_path / "too-many.toml").write_text(DATASET.replace("data/demos.npz", "demos.npz"))
     with pytest.raises(ScenarioFileError, match="n_episodes: expected at most the 5 episodes of the expert"):
         load_scenario(tmp_path / "too-many.toml")

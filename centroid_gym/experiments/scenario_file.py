@@ -383,6 +383,11 @@ def scenario_from_dict(
     if "expert_dataset" in data:
         kw["expert_dataset"] = _dataset_ref(c, data["expert_dataset"], None if base_dir is None
                                             else Path(base_dir))
+    if "expert_dataset" in kw:
+        for i, m in enumerate(kw.get("methods", ())):
+            if "expert" in METHODS[m].needs:
+                raise c.fail(f"methods[{i}]", f"{m!r} needs the expert's policy, which an expert from a "
+                             "dataset does not have: leave it out")
     try:
         scenario = Scenario(**kw)
     except (TypeError, ValueError) as exc:  # the checks above should leave nothing here
