@@ -119,7 +119,8 @@ class Scenario:
     title: str
     """One line for tables and figures."""
     source: EnvConfig
-    """The source environment ``M``; its reward is the expert's true reward."""
+    """The source environment ``M``; its reward is the expert's true reward (unless the
+    expert comes from an ``expert_dataset``)."""
     target: EnvConfig
     """The target environment ``M'``; its reward is the true reward there."""
     model: str
