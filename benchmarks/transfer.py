@@ -26,6 +26,7 @@ the block between the transfer-summary markers in README.md and docs/transfer.md
 from __future__ import annotations
 
 import argparse
+import functools
 import hashlib
 import json
 import sys
@@ -127,8 +128,18 @@ def _spec(name: str) -> dict[str, Any]:
     sc = CATALOG[name]
     extra: dict[str, Any] = {"spec": scenario_to_dict(sc)}
     if sc.expert_dataset is not None and Path(sc.expert_dataset).is_file():
-        extra["dataset_sha256"] = hashlib.sha256(Path(sc.expert_dataset).read_bytes()).hexdigest()
+        extra["dataset_sha256"] = _sha256(sc.expert_dataset)
     return extra
+
+
+@functools.cache
+def _sha256(path: str) -> str:
+    """The SHA-256 of a file, read once per run."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def _panel_methods(name: str) -> tuple[str, ...]:
