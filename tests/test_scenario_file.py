@@ -395,3 +395,29 @@ def test_a_dynamics_shift_in_a_file_is_the_shift_it_names() -> None:
     bad = SHIFTED.replace("[1, 0, 3, 2, 4]", "[1, 1, 3, 2, 4]")
     with pytest.raises(ScenarioFileError, match=r"<string>: target\.shift: .*permutation"):
         scenario_from_toml(bad, check_envs=True)
+
+
+def test_a_minari_dataset_is_an_expert_too(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``expert_dataset = "minari:ID"`` reads a local Minari dataset: the same expert, so the
+    same run, as the archive it was written from."""
+    import gymnasium as gym
+
+    from centroid_gym.data import Demonstrations
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    _lake_dataset(tmp_path / "demos.npz", 25)
+    Demonstrations.load(tmp_path / "demos.npz").to_minari("centroid/lake-v0", env=gym.make("FrozenLake-v1"))
+    (tmp_path / "file.toml").write_text(DATASET.replace("data/demos.npz", "demos.npz"))
+    (tmp_path / "minari.toml").write_text(DATASET.replace("data/demos.npz", "minari:centroid/lake-v0"))
+    by_file, by_minari = load_scenario(tmp_path / "file.toml"), load_scenario(tmp_path / "minari.toml")
+    assert by_minari.expert_dataset == "minari:centroid/lake-v0"
+    job = {"kind": "run", "scenario": "lake-data", "seed": 1, "methods": ["centroid-opt", "bc"]}
+    a = run_job(job | {"spec": scenario_to_dict(by_file)})
+    b = run_job(job | {"spec": scenario_to_dict(by_minari)})
+    def scores(res: dict) -> list[dict]:  # all but the wall times
+        return [{k: v for k, v in row.items() if k != "seconds"} for row in res["results"]]
+
+    assert scores(a) == scores(b) and a["n_transitions"] == b["n_transitions"]
+    (tmp_path / "gone.toml").write_text(DATASET.replace("data/demos.npz", "minari:centroid/none-v0"))
+    with pytest.raises(ScenarioFileError, match=r"expert_dataset: cannot read 'minari:centroid/none-v0'"):
+        load_scenario(tmp_path / "gone.toml")
