@@ -17,7 +17,15 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from centroid_gym._checks import check_int, check_policy, check_positive, check_real, check_reward
+from centroid_gym._checks import (
+    as_float_array,
+    check_choice,
+    check_int,
+    check_policy,
+    check_positive,
+    check_real,
+    check_reward,
+)
 from centroid_gym.lp import constrained_plan, cost_constraint
 from centroid_gym.mdp import TabularMDP, check_mdp, reachable
 
@@ -36,6 +44,47 @@ __all__ = [
 
 #: Above this many states, policy evaluation and occupancy iterate instead of solving.
 DIRECT_SOLVE_MAX_STATES = 3000
+#: ``method="auto"`` starts with value iteration and switches to modified policy
+#: iteration once the error bound's recent rate of decrease predicts more than this many
+#: further sweeps (times the evaluation sweeps per improvement): where the bound shrinks
+#: fast (well-mixing MDPs) value iteration is cheaper, where it crawls (high discount,
+#: long corridors) modified policy iteration is.
+MPI_SWITCH_FACTOR = 3
+#: Evaluation sweeps of the current policy between two improvements (at most), hard and
+#: soft: a soft improvement (exponentials and a sparse product) costs more, so it is
+#: followed by more of them (the values measured best on a 300x300 slip grid).
+MPI_EVAL_SWEEPS = 40
+SOFT_MPI_EVAL_SWEEPS = 100
+_EPS32 = float(np.finfo(np.float32).eps)
+_METHODS = ("auto", "vi", "mpi")
+
+
+def float32_min_tol(gamma: float) -> float:
+    """The smallest ``tol`` the ``dtype=np.float32`` planners accept at discount ``gamma``:
+    ``4 eps32 / (1 - gamma)`` (``eps32 = 2^-23``), the size of the error single-precision
+    round-off leaves in values of scale ``max|V|`` (each sweep rounds at ``eps32``, and the
+    fixed point amplifies it by up to ``1 / (1 - gamma)``)."""
+    return 4.0 * _EPS32 / (1.0 - gamma)
+
+
+def _check_options(mdp: TabularMDP, V0: Any, dtype: Any, method: Any, tol: float, what: str):
+    """Validate the planners' shared keywords; returns ``(V0 float64 or None, np.dtype, method)``."""
+    method = check_choice(method, _METHODS, name="method")
+    try:
+        dt = np.dtype(dtype)
+    except TypeError:
+        dt = None
+    if dt not in (np.dtype(np.float64), np.dtype(np.float32)):
+        raise ValueError(f"dtype must be np.float64 or np.float32, got {dtype!r}")
+    if dt == np.float32 and tol < float32_min_tol(mdp.gamma):
+        raise ValueError(
+            f"{what}: tol={tol:g} is below what float32 can meet at gamma={mdp.gamma:g} "
+            f"(at least {float32_min_tol(mdp.gamma):.3g} = 4 * 2^-23 / (1 - gamma)); "
+            "raise tol or use dtype=np.float64"
+        )
+    if V0 is not None:
+        V0 = as_float_array(V0, name="V0", shape=(mdp.n_states,))  # finite, float64
+    return V0, dt, method
 
 
 class ConvergenceWarning(UserWarning):
@@ -86,75 +135,214 @@ def _row_max(Q: np.ndarray) -> np.ndarray:
     return m
 
 
-def _iterate(
+def _row_max_argmax(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``Q.max(axis=1)`` and the first maximising column, one column at a time."""
+    m = Q[:, 0].copy()
+    idx = np.zeros(Q.shape[0], dtype=np.intp)
+    for a in range(1, Q.shape[1]):
+        better = Q[:, a] > m
+        idx[better] = a
+        np.maximum(m, Q[:, a], out=m)
+    return m, idx
+
+
+def _greedy_transitions(P: np.ndarray | sp.csr_array, S: int, A: int, actions: np.ndarray):
+    """``P_pi: (S, S)`` of the deterministic policy ``actions: (S,)``: the rows ``s*A + a``
+    of the stacked matrix, gathered in one vectorised row selection."""
+    return P[np.arange(S) * A + actions]
+
+
+def _soft_transitions(P: np.ndarray | sp.csr_array, S: int, A: int, pi: np.ndarray):
+    """``P_pi: (S, S) = sum_a pi(a|s) P(.|s, a)`` for ``pi: (S, A)``, as one sparse
+    product with the block-diagonal ``(S, S*A)`` matrix of ``pi`` (dense: one einsum)."""
+    if not sp.issparse(P):
+        return np.einsum("sa,sat->st", pi, P.reshape(S, A, -1))
+    D = sp.csr_array((pi.ravel(), np.arange(S * A), np.arange(0, S * A + 1, A)), shape=(S, S * A))
+    return (D @ P).tocsr()
+
+
+def _sweeps(
     mdp: TabularMDP,
     r: np.ndarray,
-    backup: Any,
+    *,
+    lam: float | None,
+    tol: float,
+    max_iter: int,
+    method: str,
+    V: np.ndarray,
+    dtype: np.dtype,
+    give_up_on_stall: bool = False,
+) -> tuple[np.ndarray, int, bool, float]:
+    """The planning loop in ``dtype``; returns ``(V, sweeps, converged, error bound)``.
+
+    ``r: (S, A)`` float64 (``-inf`` on pairs a hard backup must not take); ``lam`` the
+    temperature of the soft maximum, ``None`` for the hard one. Each improvement step
+    applies the Bellman operator ``T`` once and checks the bound on ``V* - T V``; with
+    ``method="mpi"`` it then evaluates the policy ``T V`` is greedy (soft: soft-greedy) for, by up
+    to :data:`MPI_EVAL_SWEEPS` (soft: :data:`SOFT_MPI_EVAL_SWEEPS`) sweeps of that
+    policy's own ``(S, S)`` matrix ``P_pi``.
+    Every sweep, of ``P`` or of ``P_pi``, counts against ``max_iter``. ``"auto"`` runs
+    value iteration until :data:`MPI_SWITCH_FACTOR` says otherwise.
+    """
+    S, A, gamma = mdp.n_states, mdp.n_actions, mdp.gamma
+    k = gamma / (1.0 - gamma)
+    P = mdp.P if dtype == np.float64 else mdp.P.astype(dtype)
+    r = r.astype(dtype, copy=False)
+    V = V.astype(dtype)
+    terminal = mdp.terminal
+    pinned = lam is not None and bool(terminal.any())
+    # MacQueen's bounds need T(V + c) = T(V) + gamma c: true of the hard backup and of
+    # the soft one, unless terminal states are pinned at 0 (then the plain bound decides).
+    shift_invariant = not pinned
+    sweeps, width, best, stalls = 0, np.inf, np.inf, 0
+    actions = P_pi = r_pi = None
+    mpi = method == "mpi"
+    m_eval = MPI_EVAL_SWEEPS if lam is None else SOFT_MPI_EVAL_SWEEPS
+    history: list[float] = []  # value iteration's error bounds, for "auto"
+    while sweeps < max_iter:
+        EV = (P @ V).reshape(S, A)
+        Q = r + gamma * EV
+        if lam is None:
+            if mpi:
+                TV, greedy = _row_max_argmax(Q)
+            else:
+                TV = _row_max(Q)
+        else:
+            TV = _soft_max(Q, lam)
+            if pinned:
+                TV[terminal] = 0.0
+        sweeps += 1
+        diff = TV - V
+        lo, hi = float(diff.min()), float(diff.max())
+        if not math.isfinite(hi - lo):  # overflow (a huge temperature): stop now, not at max_iter
+            _check_finite_result(TV, "planning")
+        scale = tol * max(1.0, float(np.abs(TV).max()))
+        width = k * (hi - lo) / 2.0 if shift_invariant else k * max(-lo, hi)
+        if width <= scale:
+            return (TV + k * (hi + lo) / 2.0 if shift_invariant else TV), sweeps, True, width
+        if give_up_on_stall:  # single precision: stop once round-off keeps the bound from shrinking
+            stalls = stalls + 1 if width >= best else 0
+            best = min(best, width)
+            if stalls >= 2:
+                return TV, sweeps, False, width
+        if not mpi:
+            V = TV
+            if method == "auto":
+                history.append(width / scale)
+                if len(history) > 5 and 0 < history[-1] < history[-6]:
+                    rate = (history[-1] / history[-6]) ** 0.2  # per sweep, over the last five
+                    mpi = math.log(history[-1]) / -math.log(rate) > MPI_SWITCH_FACTOR * m_eval
+            continue
+        # Improvement: the (soft-)greedy policy of V and its own transition matrix.
+        if lam is None:
+            if actions is None or not np.array_equal(greedy, actions):
+                actions = greedy
+                P_pi = _greedy_transitions(P, S, A, actions)
+                r_pi = r[np.arange(S), actions]
+        else:
+            pi = np.exp((Q - TV[:, None]) / lam)
+            if pinned:
+                pi[terminal] = 0.0  # V stays 0 there: no reward, no entropy, no successor
+            P_pi = _soft_transitions(P, S, A, pi)
+            # sum_a pi (r - lam log pi) = TV - gamma sum_a pi EV, since lam log pi = Q - TV.
+            r_pi = TV - gamma * (pi * EV) @ np.ones(A, dtype=dtype)
+        # Partial evaluation of that policy, starting from T V = T_pi V, until its own
+        # bound is well below the tolerance (or, in single precision, near round-off).
+        W = TV
+        enough = scale / 4
+        if dtype == np.float32:
+            enough = max(enough, 8 * k * _EPS32 * float(np.abs(TV).max()))
+        for _ in range(min(m_eval, max_iter - sweeps)):
+            W_new = r_pi + gamma * (P_pi @ W)
+            d = W_new - W
+            W = W_new
+            sweeps += 1
+            d_lo, d_hi = float(d.min()), float(d.max())
+            # Evaluated well below the tolerance: back to improvement.
+            if (k * (d_hi - d_lo) / 2.0 if shift_invariant else k * max(-d_lo, d_hi)) <= enough:
+                break
+        V = W
+    return V, sweeps, False, width
+
+
+def _bellman(
+    mdp: TabularMDP,
+    r: np.ndarray,
+    *,
+    lam: float | None,
     tol: float,
     max_iter: int,
     what: str,
-    *,
-    shift_invariant: bool = True,
+    method: str,
+    V0: np.ndarray | None,
+    dtype: np.dtype,
     bonus: float = 0.0,
-):
-    """Run ``V <- backup(r + gamma P V)`` until ``V`` is within ``tol * max(1, max|V|)``
-    of the fixed point ``V*``, in sup-norm.
-
-    With ``shift_invariant`` (the backup satisfies ``T(V + c) = T(V) + gamma c``, as the
-    hard and soft Bellman operators do) MacQueen's bounds apply: after a sweep with
-    change ``diff = T V - V``, ``V* - T V`` lies between ``k min(diff)`` and
-    ``k max(diff)``, ``k = gamma / (1 - gamma)``. We stop when that interval is narrow
-    enough and return its midpoint; the span of ``diff`` shrinks much faster than its
-    sup-norm (an order of magnitude fewer sweeps on random MDPs). Otherwise the plain
-    contraction bound ``|V* - T V| <= k max|diff|`` decides.
-    """
-    _check_scale(r, mdp.gamma, what, bonus=bonus)
-    V = np.zeros(mdp.n_states)
-    gamma = mdp.gamma
-    k = gamma / (1.0 - gamma)
-    width = np.inf
-    for _ in range(max_iter):
-        V_new = backup(r + gamma * mdp.expected_next(V))
-        diff = V_new - V
-        V = V_new
-        lo, hi = float(diff.min()), float(diff.max())
-        if not math.isfinite(hi - lo):  # overflow (a huge temperature): stop now, not at max_iter
-            _check_finite_result(V, what)
-        scale = tol * max(1.0, float(np.abs(V).max()))
-        if shift_invariant:
-            width = k * (hi - lo) / 2.0
-            if width <= scale:
-                V = V + k * (hi + lo) / 2.0
-                break
-        else:
-            width = k * max(-lo, hi)
-            if width <= scale:
-                break
-    else:
+) -> tuple[np.ndarray, np.ndarray]:
+    """Solve the hard (``lam=None``) or soft Bellman equation to ``tol``; ``(V, Q)`` in
+    float64. A float32 run is finished, and its bound certified, in float64."""
+    finite = r[np.isfinite(r)]
+    _check_scale(finite, mdp.gamma, what, bonus=bonus)
+    V = np.zeros(mdp.n_states) if V0 is None else V0
+    left = max_iter
+    if dtype == np.float32:
+        V32, used, _, _ = _sweeps(
+            mdp, r, lam=lam, tol=tol, max_iter=left, method=method, V=V, dtype=dtype, give_up_on_stall=True
+        )
+        V, left = V32.astype(np.float64), max(1, left - used)
+    V, _, converged, width = _sweeps(
+        mdp, r, lam=lam, tol=tol, max_iter=left, method=method, V=V, dtype=np.dtype(np.float64)
+    )
+    if not converged:
         warnings.warn(
             f"{what} did not converge in max_iter={max_iter} sweeps (error bound {width:.3g}, "
             f"tol={tol:g}); raise max_iter or tol",
             ConvergenceWarning,
             stacklevel=3,
         )
-    Q = r + gamma * mdp.expected_next(V)
-    _check_finite_result(Q, what)  # a huge temperature can overflow the soft maximum
+    _check_finite_result(V, what)
+    Q = r + mdp.gamma * mdp.expected_next(V)
+    with np.errstate(invalid="ignore"):
+        _check_finite_result(np.where(np.isneginf(r), 0.0, Q), what)  # a huge temperature can overflow
     return V, Q
 
 
 def value_iteration(
-    mdp: TabularMDP, reward: Any, *, tol: float = 1e-10, max_iter: int = 100_000
+    mdp: TabularMDP,
+    reward: Any,
+    *,
+    tol: float = 1e-10,
+    max_iter: int = 100_000,
+    method: str = "auto",
+    V0: Any = None,
+    dtype: Any = np.float64,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Optimal values by value iteration: ``V*(s) = max_a r(s,a) + gamma sum P V*``.
+    """Optimal values ``V*(s) = max_a r(s,a) + gamma sum P V*``, by value iteration or
+    modified policy iteration.
 
-    Stops once ``V`` is provably within ``tol * max(1, max|V|)`` of ``V*`` in sup-norm,
-    by MacQueen's bounds on ``V*`` (returning the midpoint of the bounds).
+    Stops once ``V`` is provably within ``tol * max(1, max|V|)`` of ``V*`` in sup-norm:
+    after a Bellman backup ``T V`` (``diff = T V - V``), MacQueen's bounds put ``V* - T V``
+    between ``k min(diff)`` and ``k max(diff)``, ``k = gamma / (1 - gamma)``, whatever ``V``
+    was; we stop when that interval is narrow enough and return its midpoint. With
+    ``method="mpi"`` (modified policy iteration, Puterman 1994, section 6.5) each backup is
+    followed by up to :data:`MPI_EVAL_SWEEPS` sweeps evaluating its greedy policy with
+    that policy's own ``(S, S)`` matrix (``A`` times fewer nonzeros than ``P``, no maximum),
+    rebuilt only when the policy changes; the bound is checked at the backups, so the
+    guarantee and the greedy policy of ``Q`` are those of value iteration.
 
     Args:
         mdp: the MDP.
         reward: ``(S, A)``.
         tol: stopping tolerance (relative to the scale of ``V``).
-        max_iter: sweeps before giving up with a :class:`ConvergenceWarning`.
+        max_iter: sweeps (of ``P`` or of a policy's matrix) before giving up with a
+            :class:`ConvergenceWarning`.
+        method: ``"vi"``, ``"mpi"``, or ``"auto"``: value iteration first, switching to
+            modified policy iteration when the bound's rate of decrease predicts many
+            sweeps (see :data:`MPI_SWITCH_FACTOR`).
+        V0: ``(S,)`` initial values (default zeros), e.g. the values of a nearby reward:
+            a warm start changes the number of sweeps, not the guarantee.
+        dtype: ``np.float32`` sweeps in single precision (cheaper products) and then
+            certifies, and if need be finishes, in float64; it refuses a ``tol`` below
+            :func:`float32_min_tol` ``(gamma)``. The results are float64 either way.
 
     Returns:
         ``V: (S,)`` and ``Q: (S, A)``.
@@ -162,14 +350,17 @@ def value_iteration(
     r = _effective_reward(mdp, reward)
     tol = check_positive(tol, name="tol")
     max_iter = check_int(max_iter, name="max_iter", minimum=1)
-    return _iterate(mdp, r, _row_max, tol, max_iter, "value_iteration")
+    V0, dt, method = _check_options(mdp, V0, dtype, method, tol, "value_iteration")
+    return _bellman(
+        mdp, r, lam=None, tol=tol, max_iter=max_iter, what="value_iteration", method=method, V0=V0, dtype=dt
+    )
 
 
 def _soft_max(Q: np.ndarray, temperature: float) -> np.ndarray:
     """``temperature * log sum_a exp(Q / temperature)``, stable at any temperature."""
     m = _row_max(Q)
     # The row sum as a product with ones: far faster than .sum(axis=1) over short rows.
-    return m + temperature * np.log(np.exp((Q - m[:, None]) / temperature) @ np.ones(Q.shape[1]))
+    return m + temperature * np.log(np.exp((Q - m[:, None]) / temperature) @ np.ones(Q.shape[1], Q.dtype))
 
 
 def soft_value_iteration(
@@ -179,6 +370,9 @@ def soft_value_iteration(
     temperature: float,
     tol: float = 1e-10,
     max_iter: int = 100_000,
+    method: str = "auto",
+    V0: Any = None,
+    dtype: Any = np.float64,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Soft-optimal (MCE) values ``V*_lambda`` and ``Q*_lambda``.
 
@@ -186,7 +380,16 @@ def soft_value_iteration(
     ``V(s) = lambda log sum_a exp(Q(s, a) / lambda)``, the fixed point of the
     entropy-regularised Bellman equation of the paper's ``V^pi_lambda`` (eq. MCE); the
     soft-optimal policy is ``exp((Q - V) / lambda)``. Log-sum-exp is shifted by the
-    maximum, so tiny and huge temperatures are safe.
+    maximum, so tiny and huge temperatures are safe. Terminal states keep ``V = 0``.
+
+    The stopping rule is :func:`value_iteration`'s (MacQueen's bounds; with terminal
+    states, which break ``T(V + c) = T(V) + gamma c``, the contraction bound
+    ``|V* - T V| <= k max|T V - V|``). ``method="mpi"`` (which ``"auto"`` switches to when
+    value iteration would take many sweeps) is soft modified policy iteration: after each soft backup, up to
+    :data:`SOFT_MPI_EVAL_SWEEPS` sweeps of soft policy evaluation,
+    ``V <- sum_a pi(a|s) (r(s,a) - lambda log pi(a|s)) + gamma P_pi V``, on the soft-greedy
+    policy's own ``(S, S)`` matrix (no exponentials or logarithms in those sweeps).
+    ``V0``, ``dtype`` and ``max_iter`` as in :func:`value_iteration`.
 
     Returns:
         ``V: (S,)`` and ``Q: (S, A)``.
@@ -195,19 +398,20 @@ def soft_value_iteration(
     lam = check_positive(temperature, name="temperature")
     tol = check_positive(tol, name="tol")
     max_iter = check_int(max_iter, name="max_iter", minimum=1)
+    V0, dt, method = _check_options(mdp, V0, dtype, method, tol, "soft_value_iteration")
     bonus = lam * math.log(mdp.n_actions)  # the soft maximum exceeds the maximum by at most this
-    if mdp.terminal.any():
-        # A terminal state earns nothing, no entropy bonus either (V = 0 there). Pinning
-        # it breaks T(V + c) = T(V) + gamma c, so the plain contraction bound decides.
-        live = ~mdp.terminal
-
-        def pinned(Q: np.ndarray) -> np.ndarray:
-            return np.where(live, _soft_max(Q, lam), 0.0)
-
-        return _iterate(
-            mdp, r, pinned, tol, max_iter, "soft_value_iteration", shift_invariant=False, bonus=bonus
-        )
-    return _iterate(mdp, r, lambda Q: _soft_max(Q, lam), tol, max_iter, "soft_value_iteration", bonus=bonus)
+    return _bellman(
+        mdp,
+        r,
+        lam=lam,
+        tol=tol,
+        max_iter=max_iter,
+        what="soft_value_iteration",
+        method=method,
+        V0=V0,
+        dtype=dt,
+        bonus=bonus,
+    )
 
 
 def greedy_policy(Q: Any, *, atol: float = 1e-9) -> np.ndarray:
@@ -287,7 +491,7 @@ def _solve(
     """Solve ``x = rhs + gamma M x``: directly for small S, by fixed point otherwise.
 
     ``M`` is row-stochastic (``P_pi``: MacQueen's bounds in sup-norm, as in
-    :func:`_iterate`) or, with ``transposed``, column-stochastic (``P_pi^T``: the
+    :func:`value_iteration`) or, with ``transposed``, column-stochastic (``P_pi^T``: the
     iteration contracts in l1, so the l1 change decides).
     """
     S, gamma = mdp.n_states, mdp.gamma
@@ -408,7 +612,7 @@ def _safe_states(mdp: TabularMDP, allowed: np.ndarray) -> tuple[np.ndarray, np.n
 
 
 def _masked_value_iteration(
-    mdp: TabularMDP, reward: np.ndarray, keep: np.ndarray, safe: np.ndarray, tol: float
+    mdp: TabularMDP, reward: np.ndarray, keep: np.ndarray, safe: np.ndarray, tol: float, method: str
 ) -> np.ndarray:
     """The greedy policy of value iteration restricted to the pairs ``keep`` on the
     states ``safe`` (the authors' "reward minus infinity on the costly pairs").
@@ -416,7 +620,8 @@ def _masked_value_iteration(
     Kept pairs only lead to safe states, so the values on ``safe`` are the optimal
     values over the policies that never pay a cost from there. Unsafe states plan over
     every action (their values feed no safe state, and the backup stays a contraction
-    with ``T(V + c) = T(V) + gamma c``, so :func:`_iterate`'s stopping bounds hold).
+    with ``T(V + c) = T(V) + gamma c``, so :func:`value_iteration`'s stopping bounds
+    hold, with either ``method``).
     """
     r = _effective_reward(mdp, reward)
     # A positive scale changes no optimal policy; at unit scale the stopping tolerance and
@@ -425,8 +630,18 @@ def _masked_value_iteration(
     if top > 0:
         r = r / top
     penalty = np.where(keep | ~safe[:, None], 0.0, -np.inf)
-    _, Q = _iterate(mdp, r, lambda Q: _row_max(Q + penalty), tol, 100_000, "plan (budget=0)")
-    return greedy_policy(Q + penalty)
+    _, Q = _bellman(
+        mdp,
+        r + penalty,
+        lam=None,
+        tol=tol,
+        max_iter=100_000,
+        what="plan (budget=0)",
+        method=method,
+        V0=None,
+        dtype=np.dtype(np.float64),
+    )
+    return greedy_policy(Q)
 
 
 def plan(
@@ -436,11 +651,12 @@ def plan(
     cost: Any = None,
     budget: float | None = None,
     tol: float = 1e-10,
+    method: str = "auto",
 ) -> np.ndarray:
     """An optimal policy for ``reward`` in ``mdp``, under a cost budget if one is given.
 
     Without ``cost``: the greedy policy of :func:`value_iteration` (deterministic, ties
-    to the lowest action index).
+    to the lowest action index), run with ``method`` (``"auto"``, ``"vi"`` or ``"mpi"``).
 
     With ``cost: (S, A) >= 0`` and ``budget = 0`` (hard constraints, e.g. "forbidden
     cells": ``cost = 1`` on those states): a feasible policy never takes a costly pair.
@@ -469,8 +685,9 @@ def plan(
     if (cost is None) != (budget is None):
         given, missing = ("cost", "budget") if budget is None else ("budget", "cost")
         raise ValueError(f"plan got a {given} without a {missing}: pass both cost= and budget=, or neither")
+    method = check_choice(method, _METHODS, name="method")
     if cost is None:
-        _, Q = value_iteration(mdp, reward, tol=tol)
+        _, Q = value_iteration(mdp, reward, tol=tol, method=method)
         return greedy_policy(Q)
     flat_cost, b_ub = cost_constraint(mdp, cost, budget)
     if b_ub > 0:
@@ -488,4 +705,4 @@ def plan(
             f"from the start distribution, which puts mass {mass:.6g} on {bad.size} state(s) from "
             f"which no policy avoids cost forever (first: state {int(bad[0])})"
         )
-    return _masked_value_iteration(mdp, reward, keep, safe, tol)
+    return _masked_value_iteration(mdp, reward, keep, safe, tol, method)
