@@ -239,22 +239,27 @@ def _sweeps(
                 actions = greedy
                 P_pi = _greedy_transitions(P, S, A, actions)
                 r_pi = r[np.arange(S), actions]
+                stay = gamma * P_pi.diagonal()
         else:
             pi = np.exp((Q - TV[:, None]) / lam)
             if pinned:
                 pi[terminal] = 0.0  # V stays 0 there: no reward, no entropy, no successor
             P_pi = _soft_transitions(P, S, A, pi)
+            stay = gamma * P_pi.diagonal()
             # sum_a pi (r - lam log pi) = TV - gamma sum_a pi EV, since lam log pi = Q - TV.
             r_pi = TV - gamma * (pi * EV) @ np.ones(A, dtype=dtype)
-        # Partial evaluation of that policy, starting from T V = T_pi V, until its own
-        # bound is well below the tolerance (or, in single precision, near round-off).
+        # Partial evaluation of that policy, starting from T V = T_pi V, by Jacobi sweeps
+        # on (I - gamma P_pi) W = r_pi (a state's self-loop solved exactly: an absorbing
+        # state is evaluated in one sweep, not in log(tol) / log(gamma)), until the
+        # residual's bound is well below the tolerance (float32: near round-off).
         W = TV
+        keep = 1.0 - stay
         enough = scale / 4
         if dtype == np.float32:
             enough = max(enough, 8 * k * _EPS32 * float(np.abs(TV).max()))
         for _ in range(min(m_eval, max_iter - sweeps)):
-            W_new = r_pi + gamma * (P_pi @ W)
-            d = W_new - W
+            W_new = (r_pi + gamma * (P_pi @ W) - stay * W) / keep
+            d = (W_new - W) * keep  # the residual r_pi + gamma P_pi W - W
             W = W_new
             sweeps += 1
             d_lo, d_hi = float(d.min()), float(d.max())

@@ -1,0 +1,174 @@
+"""Modified policy iteration, warm starts and single precision in the planners, checked
+against exact (policy-iteration, direct-solve) optima on small random MDPs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+import centroid_gym as cg
+from centroid_gym.planning import float32_min_tol
+
+GAMMAS = (0.5, 0.9, 0.99, 0.999)
+S, A, LAM = 14, 3, 0.3
+#: Plain value iteration at gamma = 0.999 takes ~10^4 sweeps on these MDPs (slow, and not new).
+GAMMA_METHODS = [(g, m) for g in GAMMAS for m in ("vi", "mpi", "auto") if (g, m) != (0.999, "vi")]
+
+
+def mdp_with_terminals(gamma: float, *, seed: int, sparse: bool) -> cg.TabularMDP:
+    """A random MDP with two terminal states and a few self-loop actions elsewhere."""
+    rng = np.random.default_rng(seed)
+    P = rng.random((S, A, S)) ** 4 * (rng.random((S, A, S)) < 0.4)
+    P[:, :, 0] += 1e-3  # every row has a successor
+    P[3, 1] = 0.0
+    P[3, 1, 3] = 1.0  # a self-loop action on a live state
+    P[7, :] = 0.0
+    P[7, :, 7] = 1.0  # a live state that can only stay
+    P[[0, 5]] = 0.0
+    P[0, :, 0] = P[5, :, 5] = 1.0
+    P /= P.sum(axis=2, keepdims=True)
+    T = sp.csr_array(P.reshape(S * A, S)) if sparse else P
+    return cg.TabularMDP(T, np.full(S, 1.0 / S), gamma, terminal=np.isin(np.arange(S), [0, 5]))
+
+
+def exact(mdp: cg.TabularMDP, r: np.ndarray, lam: float | None) -> np.ndarray:
+    """``V*`` by (soft) policy iteration with direct solves (terminal values pinned at 0)."""
+    P, g = mdp.dense_transitions(), mdp.gamma
+    r = np.where(mdp.terminal[:, None], 0.0, r)
+    live = ~mdp.terminal
+    V = np.zeros(S)
+    for _ in range(200):
+        Q = r + g * P @ V
+        if lam is None:
+            pi = np.eye(A)[Q.argmax(axis=1)]
+            r_pi = (pi * r).sum(axis=1)
+        else:
+            z = (Q - Q.max(axis=1, keepdims=True)) / lam
+            log_pi = z - np.log(np.exp(z).sum(axis=1, keepdims=True))
+            pi = np.exp(log_pi)
+            r_pi = (pi * (r - lam * log_pi)).sum(axis=1)
+        M = np.einsum("sa,sat->st", pi, P) * live[:, None]
+        V_new = np.linalg.solve(np.eye(S) - g * M, r_pi * live)
+        if np.abs(V_new - V).max() <= 1e-12 * max(1.0, np.abs(V_new).max()):
+            return V_new
+        V = V_new
+    raise AssertionError("policy iteration did not converge")
+
+
+def reward_for(seed: int) -> np.ndarray:
+    return np.random.default_rng(seed + 100).normal(size=(S, A))
+
+
+@pytest.mark.parametrize(("gamma", "method"), GAMMA_METHODS)
+@pytest.mark.parametrize("sparse", [False, True])
+def test_hard_values_and_greedy_policy_match_the_exact_optimum(gamma, method, sparse):
+    tol = 1e-9
+    for seed in range(2):
+        mdp, r = mdp_with_terminals(gamma, seed=seed, sparse=sparse), reward_for(seed)
+        V_star = exact(mdp, r, None)
+        V, Q = cg.value_iteration(mdp, r, tol=tol, method=method)
+        np.testing.assert_allclose(V, V_star, rtol=0, atol=tol * max(1.0, np.abs(V_star).max()))
+        assert V[[0, 5]] == pytest.approx([0.0, 0.0], abs=tol * max(1.0, np.abs(V_star).max()))
+        Q_star = np.where(mdp.terminal[:, None], 0.0, r) + gamma * mdp.dense_transitions() @ V_star
+        live = ~mdp.terminal  # on terminal states every action ties
+        np.testing.assert_array_equal(cg.greedy_policy(Q)[live], cg.greedy_policy(Q_star)[live])
+
+
+@pytest.mark.parametrize(("gamma", "method"), GAMMA_METHODS)
+def test_soft_values_match_soft_policy_iteration(gamma, method):
+    tol = 1e-9
+    for sparse in (False, True):
+        mdp, r = mdp_with_terminals(gamma, seed=1, sparse=sparse), reward_for(1)
+        V_star = exact(mdp, r, LAM)
+        V, Q = cg.soft_value_iteration(mdp, r, temperature=LAM, tol=tol, method=method)
+        np.testing.assert_allclose(V, V_star, rtol=0, atol=tol * max(1.0, np.abs(V_star).max()))
+        assert np.all(V[[0, 5]] == 0.0)  # pinned, not approximately
+        live = ~mdp.terminal
+        pi = cg.boltzmann_policy(Q[live], temperature=LAM)
+        np.testing.assert_allclose(pi, np.exp((Q[live] - V[live, None]) / LAM), atol=1e-7)
+
+
+@pytest.mark.parametrize("gamma", [0.9, 0.99])
+@pytest.mark.parametrize("solver", ["hard", "soft"])
+def test_warm_start_gives_the_cold_answer_in_fewer_sweeps(gamma, solver):
+    mdp = mdp_with_terminals(gamma, seed=2, sparse=True)
+    r = reward_for(2)
+    near = r + 0.01 * np.random.default_rng(5).normal(size=r.shape)
+    kw = {"temperature": LAM} if solver == "soft" else {}
+    solve = cg.soft_value_iteration if solver == "soft" else cg.value_iteration
+    tol = 1e-9
+    for method in ("vi", "mpi", "auto"):
+        V_near, _ = solve(mdp, near, tol=tol, method=method, **kw)
+        cold, _ = solve(mdp, r, tol=tol, method=method, **kw)
+        warm, _ = solve(mdp, r, tol=tol, method=method, V0=V_near, **kw)
+        scale = max(1.0, np.abs(cold).max())
+        np.testing.assert_allclose(warm, cold, rtol=0, atol=2 * tol * scale)
+        # Started at the answer, one backup certifies it; from zero it cannot.
+        again, _ = solve(mdp, r, tol=tol, method=method, V0=cold, max_iter=2, **kw)
+        np.testing.assert_allclose(again, cold, rtol=0, atol=2 * tol * scale)
+        with pytest.warns(cg.ConvergenceWarning):
+            solve(mdp, r, tol=tol, method=method, max_iter=2, **kw)
+
+
+@pytest.mark.parametrize(("gamma", "method"), [(0.9, "vi"), (0.99, "vi"), (0.99, "mpi"), (0.999, "mpi")])
+def test_float32_meets_its_tolerance(gamma, method):
+    mdp, r = mdp_with_terminals(gamma, seed=0, sparse=True), reward_for(0)
+    tol = float32_min_tol(gamma)
+    for lam in (None, LAM):
+        V_star = exact(mdp, r, lam)
+        if lam is None:
+            V, Q = cg.value_iteration(mdp, r, tol=tol, method=method, dtype=np.float32)
+        else:
+            V, Q = cg.soft_value_iteration(mdp, r, temperature=lam, tol=tol, method=method, dtype=np.float32)
+        assert V.dtype == Q.dtype == np.float64
+        assert np.abs(V - V_star).max() <= tol * max(1.0, np.abs(V_star).max())
+
+
+def test_float32_refuses_a_tolerance_it_cannot_meet():
+    mdp, r = mdp_with_terminals(0.99, seed=0, sparse=True), reward_for(0)
+    floor = float32_min_tol(0.99)
+    assert floor == pytest.approx(4 * 2.0**-23 / 0.01)
+    with pytest.raises(ValueError, match=r"tol=1e-06 is below what float32 can meet at gamma=0.99"):
+        cg.value_iteration(mdp, r, tol=1e-6, dtype=np.float32)
+    with pytest.raises(ValueError, match="float32"):
+        cg.soft_value_iteration(mdp, r, temperature=1.0, tol=floor / 2, dtype=np.float32)
+    cg.value_iteration(mdp, r, tol=floor, dtype=np.float32)  # the floor itself is accepted
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "fragment"),
+    [
+        ({"method": "pi"}, "method must be one of 'auto', 'vi', 'mpi', got 'pi'"),
+        ({"dtype": np.float16}, "dtype must be np.float64 or np.float32"),
+        ({"V0": np.zeros(S + 1)}, rf"V0 must have shape \({S},\), got shape \({S + 1},\)"),
+        ({"V0": np.full(S, np.nan)}, "V0 must be finite"),
+    ],
+)
+def test_bad_options(kwargs, fragment):
+    mdp, r = mdp_with_terminals(0.9, seed=0, sparse=False), reward_for(0)
+    with pytest.raises(ValueError, match=fragment):
+        cg.value_iteration(mdp, r, **kwargs)
+    with pytest.raises(ValueError, match=fragment):
+        cg.soft_value_iteration(mdp, r, temperature=1.0, **kwargs)
+
+
+def test_plan_with_hard_constraints_is_the_same_for_every_method():
+    # A corridor grid: a forbidden wall forces a detour; every method plans the same policy.
+    side, gamma = 9, 0.99
+    n = side * side
+    row, col = np.divmod(np.arange(n), side)
+    moves = np.array([(0, -1), (0, 1), (-1, 0), (1, 0), (0, 0)])
+    nxt_row = np.clip(row[:, None] + moves[:, 0], 0, side - 1)
+    nxt = nxt_row * side + np.clip(col[:, None] + moves[:, 1], 0, side - 1)
+    P = sp.csr_array((np.ones(n * 5), nxt.ravel(), np.arange(n * 5 + 1)), shape=(n * 5, n))
+    mdp = cg.TabularMDP(P, np.eye(1, n, (side - 1) * side).ravel(), gamma)
+    reward = np.zeros((n, 5))
+    reward[n - 1] = 1.0
+    cost = np.repeat(((col == side // 2) & (row >= 2)).astype(float)[:, None], 5, axis=1)
+    plans = [cg.plan(mdp, reward, cost=cost, budget=0.0, method=m) for m in ("vi", "mpi", "auto")]
+    for pi in plans[1:]:
+        np.testing.assert_array_equal(pi, plans[0])
+    assert float(cg.occupancy(mdp, plans[0])[cost > 0].sum()) < 1e-12
+    free = [cg.plan(mdp, reward, method=m) for m in ("vi", "mpi")]
+    np.testing.assert_array_equal(free[0], free[1])
