@@ -3,8 +3,12 @@ constrained occupancy LP on the paper's grid.
 
     .venv/bin/python benchmarks/bench_planning.py           # full run (most of it is the peers)
     .venv/bin/python benchmarks/bench_planning.py --quick   # small sizes, seconds
+    .venv/bin/python benchmarks/bench_planning.py --part scale   # only planning at scale
 
-Writes ``benchmarks/results/planning.md`` and ``planning.png`` and prints the tables.
+Writes ``benchmarks/results/planning.md`` and ``planning.png`` (the peers, memory, the LP)
+and ``planning_scale.md`` and ``planning_scale.png`` (modified policy iteration against
+plain value iteration on slip grids up to 1000x1000 and a random MDP, hard and soft), and
+prints the tables; ``--quick`` writes the ``*_quick`` files.
 
 How the comparison is made fair:
 
@@ -48,6 +52,7 @@ import os
 import platform
 import subprocess
 import sys
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -616,6 +621,278 @@ def lp_section(sides: list[int], *, repeats: int):
     return headers, rows, plot
 
 
+# -- planning at scale: modified policy iteration against plain value iteration ------------
+SLIP = 0.2
+SCALE_TOL = 1e-8
+TEMPERATURE = 0.1
+#: The issue's targets at gamma = 0.99 on the 300x300 slip grid: speed-up over the plain loop.
+SCALE_TARGETS = {"hard": 5.0, "soft": 3.0}
+SCALE_VALUE_RTOL = 1e-6
+
+
+def slip_grid(side: int, gamma: float) -> tuple[Any, np.ndarray]:
+    """A ``side x side`` grid, actions left/right/up/down/stay; the chosen move happens with
+    probability ``1 - SLIP``, otherwise a uniformly random one of the five (walls block);
+    the bottom-right corner is a terminal goal and reaching it pays 1 (``r(s, a) = P(goal |
+    s, a)``). Built directly in CSR. Returns ``(mdp, reward)``."""
+    import scipy.sparse as sp
+
+    import centroid_gym as cg
+
+    S, A = side * side, N_ACTIONS
+    row, col = np.divmod(np.arange(S), side)
+    moves = np.array([(0, -1), (0, 1), (-1, 0), (1, 0), (0, 0)])
+    nxt = np.clip(row[:, None] + moves[:, 0], 0, side - 1) * side + np.clip(
+        col[:, None] + moves[:, 1], 0, side - 1
+    )
+    goal = S - 1
+    nxt[goal] = goal  # terminal: every action loops
+    # Row s*A + a: the intended successor, then the A slip successors.
+    cols = np.concatenate([nxt[:, :, None], np.broadcast_to(nxt[:, None, :], (S, A, A))], axis=2)
+    w = np.concatenate([np.full((S, A, 1), 1 - SLIP), np.full((S, A, A), SLIP / A)], axis=2)
+    P = sp.csr_array((w.ravel(), cols.ravel(), np.arange(0, S * A * (A + 1) + 1, A + 1)), shape=(S * A, S))
+    P.sum_duplicates()
+    terminal = np.zeros(S, dtype=bool)
+    terminal[goal] = True
+    reward = (cols == goal).astype(np.float64).__mul__(w).sum(axis=2)
+    reward[goal] = 0.0
+    return cg.TabularMDP(P, np.eye(1, S, 0).ravel(), gamma, terminal=terminal), reward
+
+
+def plain_loop(mdp: Any, r: np.ndarray, tol: float, lam: float | None) -> tuple[np.ndarray, int]:
+    """The plain stacked-CSR loop: ``V <- max_a (r + gamma P V)`` (soft: log-sum-exp with
+    ``.max``/``.sum`` over axis 1, terminal states pinned at 0), MacQueen's stopping rule
+    (soft with terminal states: the contraction bound), the midpoint returned."""
+    P, S, A, g = mdp.P, mdp.n_states, mdp.n_actions, mdp.gamma
+    r = np.where(mdp.terminal[:, None], 0.0, r)
+    live = ~mdp.terminal
+    pinned = lam is not None and not live.all()
+    k, V = g / (1 - g), np.zeros(S)
+    for sweep in range(1, 10**6):
+        Q = r + g * (P @ V).reshape(S, A)
+        m = Q.max(axis=1)
+        if lam is None:
+            V_new = m
+        else:
+            V_new = m + lam * np.log(np.exp((Q - m[:, None]) / lam).sum(axis=1))
+            V_new = np.where(live, V_new, 0.0) if pinned else V_new
+        diff = V_new - V
+        V = V_new
+        lo, hi = float(diff.min()), float(diff.max())
+        bound = k * max(-lo, hi) if pinned else k * (hi - lo) / 2
+        if bound <= tol * max(1.0, float(np.abs(V).max())):
+            return (V if pinned else V + k * (hi + lo) / 2), sweep
+    raise RuntimeError("the plain loop did not converge")
+
+
+def before_loop(mdp: Any, r: np.ndarray, tol: float, lam: float | None) -> tuple[np.ndarray, int]:
+    """The value iteration of the previous release (column-wise maxima, the row sum as a
+    product with ones), kept here verbatim in substance for the comparison."""
+    S, A, g = mdp.n_states, mdp.n_actions, mdp.gamma
+    r = np.where(mdp.terminal[:, None], 0.0, r)
+    live = ~mdp.terminal
+    pinned = lam is not None and not live.all()
+
+    def row_max(Q: np.ndarray) -> np.ndarray:
+        m = Q[:, 0].copy()
+        for a in range(1, Q.shape[1]):
+            np.maximum(m, Q[:, a], out=m)
+        return m
+
+    def backup(Q: np.ndarray) -> np.ndarray:
+        if lam is None:
+            return row_max(Q)
+        m = row_max(Q)
+        out = m + lam * np.log(np.exp((Q - m[:, None]) / lam) @ np.ones(A))
+        return np.where(live, out, 0.0) if pinned else out
+
+    k, V = g / (1 - g), np.zeros(S)
+    for sweep in range(1, 10**6):
+        V_new = backup(r + g * mdp.expected_next(V))
+        diff = V_new - V
+        V = V_new
+        lo, hi = float(diff.min()), float(diff.max())
+        scale = tol * max(1.0, float(np.abs(V).max()))
+        if pinned:
+            if k * max(-lo, hi) <= scale:
+                return V, sweep
+        elif k * (hi - lo) / 2 <= scale:
+            return V + k * (hi + lo) / 2, sweep
+    raise RuntimeError("value iteration did not converge")
+
+
+def new_planner(mdp: Any, r: np.ndarray, tol: float, lam: float | None, **kw: Any) -> np.ndarray:
+    """``value_iteration`` or ``soft_value_iteration`` with ``kw``: its values."""
+    import centroid_gym as cg
+
+    if lam is None:
+        return cg.value_iteration(mdp, r, tol=tol, **kw)[0]
+    return cg.soft_value_iteration(mdp, r, temperature=lam, tol=tol, **kw)[0]
+
+
+def count_sweeps(mdp: Any, r: np.ndarray, tol: float, lam: float | None, method: str, dtype: Any) -> int:
+    """Sweeps (of ``P`` or of a policy's matrix) the planner's loop takes (untimed rerun)."""
+    from centroid_gym import planning
+
+    r = np.where(mdp.terminal[:, None], 0.0, r)
+    dt = np.dtype(dtype)
+    V, total = np.zeros(mdp.n_states), 0
+    left = 10**6
+    if dt == np.float32:
+        V, total, _, _ = planning._sweeps(
+            mdp, r, lam=lam, tol=tol, max_iter=left, method=method, V=V, dtype=dt, give_up_on_stall=True
+        )
+        V = V.astype(np.float64)
+    _, used, _, _ = planning._sweeps(
+        mdp, r, lam=lam, tol=tol, max_iter=left, method=method, V=V, dtype=np.dtype(np.float64)
+    )
+    return total + used
+
+
+def scale_problems(quick: bool) -> list[tuple[str, float, Any]]:
+    """``(name, gamma, builder)`` of the problems, small in the quick run."""
+    side, big, n_random = (60, 150, 10_000) if quick else (300, 1000, 100_000)
+    problems: list[tuple[str, float, Any]] = [
+        (f"{side}x{side} slip grid", g, (lambda g=g: slip_grid(side, g))) for g in (0.9, 0.99, 0.999)
+    ]
+    problems.append((f"{big}x{big} slip grid", 0.99, lambda: slip_grid(big, 0.99)))
+
+    def rand() -> tuple[Any, np.ndarray]:
+        arrays = random_sparse_mdp(n_random, seed=SEED)
+        return build_mdp(arrays).with_gamma(0.99), arrays["reward"]
+
+    problems.append((f"random MDP, S = {n_random:,}", 0.99, rand))
+    return problems
+
+
+def at_scale(
+    quick: bool, *, repeats: int
+) -> tuple[list[str], list[list[Any]], list[tuple[str, str, str, float]]]:
+    """Every problem, hard and soft, each planner: sweeps, time, speed-ups, value error."""
+    from centroid_gym.planning import float32_min_tol
+
+    headers = [
+        "problem",
+        "S",
+        "nonzeros",
+        "gamma",
+        "backup",
+        "planner",
+        "sweeps",
+        "time",
+        "speed-up vs plain loop",
+        "speed-up vs before",
+        "max rel. diff. vs plain",
+        "target",
+    ]
+    rows, plot = [], []
+    target_problem = "300x300 slip grid"
+    for name, gamma, build in scale_problems(quick):
+        mdp, r = build()
+        for backup, lam in (("hard", None), ("soft", TEMPERATURE)):
+            t_plain, (V_plain, n_plain) = median_time(
+                partial(plain_loop, mdp, r, SCALE_TOL, lam), repeats=repeats
+            )
+            t_before, (V_before, n_before) = median_time(
+                partial(before_loop, mdp, r, SCALE_TOL, lam), repeats=repeats
+            )
+            f32_tol = float32_min_tol(gamma)
+            runs = [
+                ("plain stacked-CSR loop", t_plain, V_plain, n_plain, SCALE_TOL),
+                ("before (previous value_iteration)", t_before, V_before, n_before, SCALE_TOL),
+            ]
+            for label, method, dtype, tol in (
+                ('method="vi"', "vi", np.float64, SCALE_TOL),
+                ('method="mpi"', "mpi", np.float64, SCALE_TOL),
+                ('method="auto" (default)', "auto", np.float64, SCALE_TOL),
+                (f'"auto", float32, tol {f32_tol:.1g}', "auto", np.float32, f32_tol),
+            ):
+                t, V = median_time(
+                    partial(new_planner, mdp, r, tol, lam, method=method, dtype=dtype), repeats=repeats
+                )
+                runs.append((label, t, V, count_sweeps(mdp, r, tol, lam, method, dtype), tol))
+            scale = max(1.0, float(np.abs(V_plain).max()))
+            for label, t, V, n, _ in runs:
+                diff = float(np.abs(V - V_plain).max()) / scale
+                target = "-"
+                if name == target_problem and gamma == 0.99 and label.startswith('method="auto"'):
+                    ok = t_plain / t >= SCALE_TARGETS[backup] and diff <= SCALE_VALUE_RTOL
+                    target = (
+                        f">= {SCALE_TARGETS[backup]:g}x, {SCALE_VALUE_RTOL:g}: {'met' if ok else 'NOT met'}"
+                    )
+                rows.append(
+                    [
+                        name,
+                        mdp.n_states,
+                        f"{mdp.P.nnz:.2g}",
+                        gamma,
+                        backup,
+                        label,
+                        n,
+                        fmt_seconds(t),
+                        f"{t_plain / t:.2f}",
+                        f"{t_before / t:.2f}",
+                        f"{diff:.1e}",
+                        target,
+                    ]
+                )
+                plot.append((f"{name}\ngamma {gamma:g}", backup, label, t))
+            print(format_table(headers, rows[-len(runs) :]), flush=True)
+    return headers, rows, plot
+
+
+def scale_prose(rows: list[list[Any]], quick: bool) -> str:
+    """The paragraph quoting the measured ratios of the target problem (or of the quick one)."""
+    side = "60x60" if quick else "300x300"
+    found = {(row[4], row[5]): row for row in rows if row[0] == f"{side} slip grid" and row[3] == 0.99}
+    parts = []
+    for backup in ("hard", "soft"):
+        auto = found.get((backup, 'method="auto" (default)'))
+        plain = found.get((backup, "plain stacked-CSR loop"))
+        if auto and plain:
+            parts.append(
+                f"{backup}: {auto[8]}x the plain loop and {auto[9]}x the previous value iteration "
+                f"({auto[6]} sweeps against {plain[6]}, values within {auto[10]} of the plain loop's)"
+            )
+    lead = f"On the {side} slip grid at gamma = 0.99 the default planner ran " + "; ".join(parts) + "."
+    return (
+        lead + " A sweep of modified policy iteration is mostly an evaluation sweep of the current "
+        "policy's own S x S matrix (A times fewer nonzeros than P, no maximum, no exponentials); "
+        "the error bound is checked after each full backup, so the guarantee is value iteration's. "
+        '"auto" runs value iteration and switches once the bound\'s recent rate of decrease predicts '
+        "many more sweeps, so on the well-mixing random MDP it stays value iteration. "
+        "float32 rows run at the smallest tolerance float32 accepts there (4 * 2^-23 / (1 - gamma)) and "
+        "are certified in float64, so they are not comparable one to one with the tol-1e-8 rows."
+    )
+
+
+def scale_figure(plot: list[tuple[str, str, str, float]], path: Path) -> None:
+    """Seconds per planner (log scale), one group of bars per problem, hard and soft."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    problems = list(dict.fromkeys(p for p, _, _, _ in plot))
+    labels = list(dict.fromkeys(lab for _, _, lab, _ in plot))
+    fig, axes = plt.subplots(2, 1, figsize=(11, 8), sharex=True)
+    width = 0.8 / len(labels)
+    for ax, backup in zip(axes, ("hard", "soft"), strict=True):
+        for j, label in enumerate(labels):
+            times = {p: t for p, b, lab, t in plot if b == backup and lab == label}
+            xs = [i + (j - (len(labels) - 1) / 2) * width for i, p in enumerate(problems) if p in times]
+            ax.bar(xs, [times[p] for p in problems if p in times], width, label=label)
+        ax.set_yscale("log")
+        ax.set_ylabel("seconds (log)")
+        title = "max" if backup == "hard" else f"soft max, temperature {TEMPERATURE:g}"
+        ax.set_title(f"{backup} Bellman backup ({title}), tol {SCALE_TOL:g} unless noted")
+        ax.grid(True, axis="y", which="major", alpha=0.3)
+    axes[1].set_xticks(range(len(problems)), problems, fontsize=8)
+    axes[0].legend(fontsize=8, ncol=3, loc="upper left")
+    save_figure(fig, path)
+    plt.close(fig)
+
+
 # -- the figure ---------------------------------------------------------------------------
 def figure(vi_points: list[tuple[int, str, float]], lp_points: list[tuple[str, float]], path: Path) -> None:
     """Time against S per solver (log-log), and the LP times."""
@@ -649,9 +926,62 @@ def figure(vi_points: list[tuple[int, str, float]], lp_points: list[tuple[str, f
 
 
 # -- main ---------------------------------------------------------------------------------
+def machine_line(load_start: float) -> str:
+    """Processor, cores, load averages and versions."""
+    import scipy
+
+    return (
+        f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores shared with other "
+        f"jobs (load average {load_start:.1f} at the start, {os.getloadavg()[0]:.1f} at the end); "
+        f"Python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}"
+    )
+
+
+def scale_main(quick: bool) -> None:
+    """The planning-at-scale part: table, prose, markdown and figure."""
+    load_start = os.getloadavg()[0]
+    headers, rows, plot = at_scale(quick, repeats=3 if quick else 1)
+    table = format_table(headers, rows)
+    prose = scale_prose(rows, quick)
+    print(f"\n{table}\n\n{prose}", flush=True)
+    method = (
+        f"Every planner is asked for |V - V*| <= tol * max(1, max|V*|) with tol = {SCALE_TOL:g} (the float32 "
+        "rows: the smallest tolerance float32 accepts, 4 * 2^-23 / (1 - gamma)). The plain loop is "
+        "V <- max_a(r + gamma P V) on the stacked (S*A, S) CSR matrix with numpy's axis-1 reductions; "
+        '"before" is the previous value_iteration (column-wise maxima); both stop on MacQueen\'s bounds '
+        "(soft planning with a terminal state, which is pinned at 0: the contraction bound). "
+        f"Soft planning uses temperature {TEMPERATURE:g}. The grids: actions left/right/up/down/stay, the "
+        f"chosen move with probability {1 - SLIP:g}, otherwise a uniform random one of the five, a "
+        "terminal goal in the bottom-right corner paying 1 on arrival. The random MDP: 4 random "
+        "successors per pair, reward U[0, 1]. Sweeps count full backups and the cheaper evaluation "
+        "sweeps alike. Max rel. diff. is max|V - V_plain| / max(1, max|V_plain|). Times: "
+        f"{'median of 3 runs' if quick else 'one run each'}, back to back on a shared machine, so read "
+        "the ratios. A two-thread product (rows split in halves, scipy releases the GIL) is not used: "
+        "scipy has no threaded sparse product of its own, and on two shared cores the gain measures "
+        "the scheduler's share more than the product."
+    )
+    sections = [
+        ("Modified policy iteration against plain value iteration", table + "\n\n" + prose),
+        ("Method", method + f"\n\nMachine: {machine_line(load_start)}."),
+    ]
+    stem = "planning_scale_quick" if quick else "planning_scale"
+    write_markdown(
+        RESULTS_DIR / f"{stem}.md", sections, title=f"Planning at scale{' (quick)' if quick else ''}"
+    )
+    scale_figure(plot, RESULTS_DIR / f"{stem}.png")
+    print(f"\nwrote {RESULTS_DIR / f'{stem}.md'} and {stem}.png")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="small sizes, a few seconds")
+    parser.add_argument(
+        "--part",
+        choices=["all", "peers", "scale"],
+        default="all",
+        help="peers: against mdptoolbox and bettermdptools, memory, the LP (planning.md); scale: "
+        "modified policy iteration against plain value iteration (planning_scale.md)",
+    )
     parser.add_argument(
         "--peer-timeout", type=float, default=3600.0, help="seconds before a peer run is killed"
     )
@@ -691,6 +1021,11 @@ def main(argv: list[str] | None = None) -> int:
     else:
         toolbox_sizes, toolbox_formats = [10_000, 100_000], {10_000: ["csr", "csc"]}
         better_size, large_size, lp_sides, repeats = 10_000, 1_000_000, [10, 100], 5
+
+    if args.part in ("all", "scale"):
+        scale_main(args.quick)
+    if args.part == "scale":
+        return 0
 
     load_start = os.getloadavg()[0]
     sections: list[tuple[str, str]] = []
