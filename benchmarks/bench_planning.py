@@ -749,9 +749,12 @@ def count_sweeps(mdp: Any, r: np.ndarray, tol: float, lam: float | None, method:
     return total + used
 
 
-def scale_problems(quick: bool) -> list[tuple[str, float, Any]]:
-    """``(name, gamma, builder)`` of the problems, small in the quick run."""
+def scale_problems(quick: bool, target_only: bool = False) -> list[tuple[str, float, Any]]:
+    """``(name, gamma, builder)`` of the problems, small in the quick run; with
+    ``target_only`` the 300x300 grid at gamma 0.99 alone."""
     side, big, n_random = (60, 150, 10_000) if quick else (300, 1000, 100_000)
+    if target_only:
+        return [(f"{side}x{side} slip grid", 0.99, lambda: slip_grid(side, 0.99))]
     problems: list[tuple[str, float, Any]] = [
         (f"{side}x{side} slip grid", g, (lambda g=g: slip_grid(side, g))) for g in (0.9, 0.99, 0.999)
     ]
@@ -766,7 +769,7 @@ def scale_problems(quick: bool) -> list[tuple[str, float, Any]]:
 
 
 def at_scale(
-    quick: bool, *, repeats: int
+    quick: bool, *, repeats: int, target_only: bool = False
 ) -> tuple[list[str], list[list[Any]], list[tuple[str, str, str, float]]]:
     """Every problem, hard and soft, each planner: sweeps, time, speed-ups, value error."""
     from centroid_gym.planning import float32_min_tol
@@ -787,7 +790,7 @@ def at_scale(
     ]
     rows, plot = [], []
     target_problem = "300x300 slip grid"
-    for name, gamma, build in scale_problems(quick):
+    for name, gamma, build in scale_problems(quick, target_only):
         mdp, r = build()
         for backup, lam in (("hard", None), ("soft", TEMPERATURE)):
             t_plain, (V_plain, n_plain) = median_time(
@@ -801,12 +804,13 @@ def at_scale(
                 ("plain stacked-CSR loop", t_plain, V_plain, n_plain, SCALE_TOL),
                 ("before (previous value_iteration)", t_before, V_before, n_before, SCALE_TOL),
             ]
-            for label, method, dtype, tol in (
+            planners = [
                 ('method="vi"', "vi", np.float64, SCALE_TOL),
                 ('method="mpi"', "mpi", np.float64, SCALE_TOL),
                 ('method="auto" (default)', "auto", np.float64, SCALE_TOL),
                 (f'"auto", float32, tol {f32_tol:.1g}', "auto", np.float32, f32_tol),
-            ):
+            ]
+            for label, method, dtype, tol in planners[2:] if target_only else planners:
                 t, V = median_time(
                     partial(new_planner, mdp, r, tol, lam, method=method, dtype=dtype), repeats=repeats
                 )
@@ -937,10 +941,10 @@ def machine_line(load_start: float) -> str:
     )
 
 
-def scale_main(quick: bool) -> None:
+def scale_main(quick: bool, target_only: bool = False) -> None:
     """The planning-at-scale part: table, prose, markdown and figure."""
     load_start = os.getloadavg()[0]
-    headers, rows, plot = at_scale(quick, repeats=3 if quick else 1)
+    headers, rows, plot = at_scale(quick, repeats=3 if quick else 1, target_only=target_only)
     table = format_table(headers, rows)
     prose = scale_prose(rows, quick)
     print(f"\n{table}\n\n{prose}", flush=True)
@@ -960,6 +964,11 @@ def scale_main(quick: bool) -> None:
         "scipy has no threaded sparse product of its own, and on two shared cores the gain measures "
         "the scheduler's share more than the product."
     )
+    if target_only:
+        prose += (
+            " This run measured the target problem alone (--target-only: the plain loop, the previous "
+            'value iteration, "auto" and float32), not the other grids and the random MDP.'
+        )
     sections = [
         ("Modified policy iteration against plain value iteration", table + "\n\n" + prose),
         ("Method", method + f"\n\nMachine: {machine_line(load_start)}."),
@@ -975,6 +984,11 @@ def scale_main(quick: bool) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="small sizes, a few seconds")
+    parser.add_argument(
+        "--target-only",
+        action="store_true",
+        help="planning at scale on the 300x300 grid at gamma 0.99 alone (the issue's target)",
+    )
     parser.add_argument(
         "--part",
         choices=["all", "peers", "scale"],
@@ -1023,7 +1037,7 @@ def main(argv: list[str] | None = None) -> int:
         better_size, large_size, lp_sides, repeats = 10_000, 1_000_000, [10, 100], 5
 
     if args.part in ("all", "scale"):
-        scale_main(args.quick)
+        scale_main(args.quick, args.target_only)
     if args.part == "scale":
         return 0
 
