@@ -1,5 +1,6 @@
-"""Planners on a :class:`~centroid_gym.TabularMDP`: value iteration (hard and soft),
-greedy and Boltzmann policies, exact policy evaluation, occupancy measures, the
+"""Planners on a :class:`~centroid_gym.TabularMDP`: value iteration (hard and soft, with
+modified policy iteration where value iteration would crawl, warm starts and an opt-in
+float32 path), greedy and Boltzmann policies, exact policy evaluation, occupancy measures, the
 support of a policy, and :func:`plan` (value iteration; for hard constraints, value
 iteration over the actions that avoid cost forever; the constrained LP otherwise).
 
