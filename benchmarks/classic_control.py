@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/classic_control.py           # 3 seeds, 15k PPO steps per agent
     .venv/bin/python benchmarks/classic_control.py --quick   # 1 seed, 5k steps
+    .venv/bin/python benchmarks/classic_control.py --replot  # the figure again, from the saved JSON
 
 Writes ``benchmarks/results/classic_control.md`` (or ``classic_control_quick.md``), the
 PNG and a JSON of every per-seed figure beside it, and prints the table.
@@ -321,6 +322,59 @@ def prose(
     return " ".join(parts)
 
 
+def plot_results(results: dict[str, Any], pairs: list[str], *, steps: int, path: Path) -> None:
+    """One panel per pair: each policy's true return in M' as a bar from the lowest
+    possible return (mean ± SE over seeds), its value written beside it. A bar at that
+    floor (MountainCar's uniform policy never reaches the goal: -200) has no length, so it
+    is drawn as a marker on the floor."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n_seeds = len(results[pairs[0]]["per_seed"])
+    seeds_text = f"{n_seeds} seed{'s' if n_seeds > 1 else ''}"
+    fig, axes = plt.subplots(1, len(pairs), figsize=(6.2 * len(pairs), 4.2), squeeze=False)
+    colours = {
+        "expert": "black",
+        "demonstrator": "0.4",
+        "uniform": "0.6",
+        "bc_disc": "tab:olive",
+        "bc_learned": "tab:green",
+        "plan_disc": "tab:purple",
+        "ppo_disc": "tab:blue",
+        "ppo_disc_conv": "lightsteelblue",
+        "ppo_learned": "tab:cyan",
+        "ppo_oracle": "tab:red",
+    }
+    keys = [k for k, _ in METHODS]
+    for ax, pair in zip(axes[0], pairs, strict=True):
+        stats = results[pair]["stats"]
+        means = np.array([stats[k][0] for k in keys])
+        errs = [stats[k][1] or 0.0 for k in keys]
+        worst = SETUPS[pair].worst
+        span = max(means.max(), worst + 1.0) - worst
+        y = np.arange(len(keys))
+        ax.barh(y, means - worst, left=worst, xerr=errs, color=[colours[k] for k in keys], capsize=3)
+        floor = means - worst <= 0.01 * span
+        for i in np.flatnonzero(floor):
+            ax.plot(means[i], y[i], marker="D", markersize=6, color=colours[keys[i]], markeredgecolor="black",
+                    markeredgewidth=0.6, clip_on=False, zorder=4)
+        for yi, (m, e, at_floor) in enumerate(zip(means, errs, floor, strict=True)):
+            text = f"{m:.1f}" + (" (the floor)" if at_floor else "")
+            ax.text(m + e + 0.015 * span, yi, text, va="center", fontsize=7)
+        ax.set_xlim(worst - 0.03 * span, worst + 1.18 * span)
+        ax.set_yticks(y, [label for _, label in METHODS], fontsize=8)
+        ax.invert_yaxis()
+        ax.set_xlabel("true return in the target M' (higher is better)")
+        ax.set_title(f"{pair}: {ce.CLASSIC_PAIRS[pair][1].split('/')[1]}", fontsize=10)
+        ax.axvline(stats["expert"][0], color="black", ls=":", lw=1)
+        ax.axvline(worst, color="0.3", lw=0.8)
+    fig.suptitle(f"Transfer under shifted physics ({seeds_text}, PPO {steps:,} steps; bars: mean ± SE)")
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
@@ -331,10 +385,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--steps", type=int, default=None, help="PPO steps per agent (default 15000, quick 5000)"
     )
+    parser.add_argument(
+        "--replot", action="store_true",
+        help="redraw the figure from the saved JSON of the last run (no training)",
+    )
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     n_seeds = args.seeds or (1 if args.quick else 3)
     steps = args.steps or (5_000 if args.quick else 15_000)
+    name = "classic_control_quick" if args.quick else "classic_control"
+    if args.replot:
+        saved = json.loads((RESULTS_DIR / f"{name}.json").read_text())
+        pairs = [p for p in args.pairs if p in saved]
+        plot_results(saved, pairs, steps=steps, path=RESULTS_DIR / f"{name}.png")
+        print(f"redrew {RESULTS_DIR / f'{name}.png'} from {name}.json")
+        return 0
     n_eval = 3 if args.quick else 10
     t_start = time.perf_counter()
 
@@ -397,7 +462,6 @@ def main(argv: list[str] | None = None) -> int:
     table = format_table(headers, rows)
     total = time.perf_counter() - t_start
     print(table)
-    name = "classic_control_quick" if args.quick else "classic_control"
     seeds_text = f"{n_seeds} seed{'s' if n_seeds > 1 else ''}"
     write_markdown(
         RESULTS_DIR / f"{name}.md",
@@ -435,40 +499,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     write_text(RESULTS_DIR / f"{name}.json", json.dumps(results, indent=1, default=float))
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, len(args.pairs), figsize=(6.2 * len(args.pairs), 4.2), squeeze=False)
-    colours = {
-        "expert": "black",
-        "demonstrator": "0.4",
-        "uniform": "0.75",
-        "bc_disc": "tab:olive",
-        "bc_learned": "tab:green",
-        "plan_disc": "tab:purple",
-        "ppo_disc": "tab:blue",
-        "ppo_disc_conv": "lightsteelblue",
-        "ppo_learned": "tab:cyan",
-        "ppo_oracle": "tab:red",
-    }
-    for ax, pair in zip(axes[0], args.pairs, strict=True):
-        stats = results[pair]["stats"]
-        keys = [k for k, _ in METHODS]
-        means = [stats[k][0] for k in keys]
-        errs = [stats[k][1] or 0.0 for k in keys]
-        worst = SETUPS[pair].worst
-        widths = [m - worst for m in means]
-        ax.barh(range(len(keys)), widths, left=worst, xerr=errs, color=[colours[k] for k in keys], capsize=3)
-        ax.set_yticks(range(len(keys)), [label for _, label in METHODS], fontsize=8)
-        ax.invert_yaxis()
-        ax.set_xlabel("true return in the target M' (higher is better)")
-        ax.set_title(f"{pair}: {ce.CLASSIC_PAIRS[pair][1].split('/')[1]}", fontsize=10)
-        ax.axvline(stats["expert"][0], color="black", ls=":", lw=1)
-    fig.suptitle(f"Transfer under shifted physics ({seeds_text}, PPO {steps:,} steps; bars: mean ± SE)")
-    fig.tight_layout()
-    save_figure(fig, RESULTS_DIR / f"{name}.png")
+    plot_results(results, args.pairs, steps=steps, path=RESULTS_DIR / f"{name}.png")
     print(f"total {total / 60:.1f} min")
     return 0
 

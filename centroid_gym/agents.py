@@ -265,8 +265,10 @@ def train_sb3(
         device: torch device (``"cpu"`` by default: small MLPs gain nothing from a GPU).
         verbose: SB3's verbosity (constructor), 0 by default.
         callback: SB3 callback(s) for ``learn()`` (``EvalCallback``, a list, ...).
-        progress_bar: SB3's progress bar in ``learn()``; ``None``: shown on a terminal,
-            off in pipes and when ``CI`` is set.
+        progress_bar: SB3's progress bar (rich, through tqdm) during ``learn()``, drawn on
+            standard error like every bar of the library (SB3's ``learn(progress_bar=True)``
+            would draw it on standard output); ``None``: shown on a terminal, off in pipes
+            and when ``CI`` is set.
         log_interval, tb_log_name: passed to ``learn()`` when given (SB3's defaults
             otherwise); ``tensorboard_log`` goes to the constructor through ``kwargs``.
         torch_threads: torch's CPU threads while learning, restored afterwards. ``1`` by
@@ -287,7 +289,12 @@ def train_sb3(
     if torch_threads is not None:
         torch_threads = check_int(torch_threads, name="torch_threads", minimum=1)
     shown = _progress.show_progress(progress_bar)
-    learn_kwargs: dict[str, Any] = {"callback": callback, "progress_bar": shown}
+    # SB3's own bar (learn(progress_bar=True)) draws on rich's default console, standard
+    # output; the library's rule puts bars on standard error, so it passes its own.
+    learn_kwargs: dict[str, Any] = {
+        "callback": _with_stderr_bar(callback) if shown else callback,
+        "progress_bar": False,
+    }
     if log_interval is not None:
         learn_kwargs["log_interval"] = check_int(log_interval, name="log_interval", minimum=1)
     if tb_log_name is not None:
@@ -299,6 +306,40 @@ def train_sb3(
         model = cls(policy, env, seed=seed, device=device, verbose=verbose, **kwargs)
         model.learn(total_timesteps=total_timesteps, **learn_kwargs)
     return model
+
+
+def _with_stderr_bar(callback: Any) -> Any:
+    """``callback`` (``None``, a callback, a list of them or a function, as ``learn`` takes)
+    followed by SB3's progress bar drawn on standard error."""
+    import warnings
+
+    from rich.console import Console
+    from stable_baselines3.common.callbacks import (
+        BaseCallback,
+        CallbackList,
+        ConvertCallback,
+        ProgressBarCallback,
+    )
+    from tqdm import TqdmExperimentalWarning
+    from tqdm.rich import tqdm as rich_tqdm
+
+    class StderrProgressBar(ProgressBarCallback):
+        """SB3's ``ProgressBarCallback`` on a rich console of standard error."""
+
+        def _on_training_start(self) -> None:
+            with warnings.catch_warnings():  # "rich is experimental/alpha", as SB3 silences it
+                warnings.simplefilter("ignore", TqdmExperimentalWarning)
+                total = self.locals["total_timesteps"] - self.model.num_timesteps
+                self.pbar = rich_tqdm(total=total, options={"console": Console(stderr=True)})
+
+    bar = StderrProgressBar()
+    if callback is None:
+        return bar
+    if isinstance(callback, list):
+        callback = CallbackList(callback)
+    elif not isinstance(callback, BaseCallback):
+        callback = ConvertCallback(callback)
+    return CallbackList([callback, bar])
 
 
 class EpisodeReturns(NamedTuple):
@@ -330,12 +371,22 @@ def evaluate_returns(
     ``evaluate_policy`` reports only one of them (the true one when ``Monitor`` sits
     inside the reward wrapper); this reports both.
 
+    ``env`` may also be an SB3 ``VecEnv`` whose reward is the centroid's and whose infos
+    hold ``original_reward``: a :class:`~centroid_gym.VecCentroidReward` (or
+    :class:`~centroid_gym.VecLearnedCentroidReward`), or a ``VecEnv`` of
+    ``CentroidReward`` environments. As in ``evaluate_policy``, environment ``i`` of
+    ``n`` runs ``(n_episodes + i) // n`` episodes (so short episodes are not
+    over-represented), the model gets the batch of observations with its recurrent
+    ``state`` and ``episode_start``, and the episodes come back in the order they end.
+
     Args:
-        model: anything with SB3's ``predict(obs, deterministic=...) -> (action, state)``.
-        env: the environment (not a ``VecEnv``).
+        model: anything with SB3's ``predict(obs, deterministic=...) -> (action, state)``
+            (for a ``VecEnv``: SB3's signature, with ``state`` and ``episode_start``).
+        env: the environment, or an SB3 ``VecEnv``.
         n_episodes: episodes to run, >= 1.
         deterministic: passed to ``predict``.
-        seed: seed of the first reset (later episodes continue the env's stream).
+        seed: seed of the first reset (later episodes continue the env's stream); for a
+            ``VecEnv``, ``VecEnv.seed(seed)`` (environment ``i`` gets ``seed + i``).
         max_steps: refuse to run an episode longer than this (an env without a time
             limit and a policy that never ends it).
 
@@ -349,10 +400,14 @@ def evaluate_returns(
         raise TypeError(f"deterministic must be True or False, got {describe(deterministic)}")
     if seed is not None:
         seed = check_int(seed, name="seed", minimum=0)
-    if not isinstance(env, gym.Env):
-        raise TypeError(f"env must be a gymnasium.Env (not a VecEnv), got {describe(env)}")
     if not hasattr(model, "predict"):
         raise TypeError(f"model must have predict(obs, deterministic=...), got {describe(model)}")
+    if not isinstance(env, gym.Env):
+        from stable_baselines3.common.vec_env import VecEnv
+
+        if isinstance(env, VecEnv):
+            return _evaluate_vec(model, env, n_episodes, deterministic, seed, max_steps)
+        raise TypeError(f"env must be a gymnasium.Env or a Stable-Baselines3 VecEnv, got {describe(env)}")
     centroid = np.zeros(n_episodes)
     original = np.zeros(n_episodes)
     lengths = np.zeros(n_episodes, dtype=np.int64)
@@ -367,14 +422,62 @@ def evaluate_returns(
             action, _ = model.predict(obs, deterministic=deterministic)
             obs, r, terminated, truncated, info = env.step(_as_action(action))
             if "original_reward" not in info:
-                raise ValueError(
-                    "env must be a CentroidReward environment: its step info has no 'original_reward'"
-                )
+                raise ValueError(_NO_ORIGINAL)
             centroid[i] += float(r)
             original[i] += float(info["original_reward"])
             lengths[i] += 1
             done = terminated or truncated
     return EpisodeReturns(centroid, original, lengths)
+
+
+_NO_ORIGINAL = "env must be a CentroidReward environment: its step info has no 'original_reward'"
+
+
+def _evaluate_vec(
+    model: Any, venv: Any, n_episodes: int, deterministic: bool, seed: int | None, max_steps: int
+) -> EpisodeReturns:
+    """:func:`evaluate_returns` on a ``VecEnv`` (the episode split of SB3's ``evaluate_policy``)."""
+    n = venv.num_envs
+    targets = np.array([(n_episodes + i) // n for i in range(n)], dtype=np.int64)
+    done_count = np.zeros(n, dtype=np.int64)
+    run_c, run_o, run_l = np.zeros(n), np.zeros(n), np.zeros(n, dtype=np.int64)
+    centroid: list[float] = []
+    original: list[float] = []
+    lengths: list[int] = []
+    if seed is not None:
+        venv.seed(seed)
+    obs = venv.reset()
+    state, episode_start = None, np.ones(n, dtype=bool)
+    while (done_count < targets).any():
+        if run_l.max() >= max_steps:
+            raise ValueError(
+                f"an episode of env {int(run_l.argmax())} ran past max_steps={max_steps}; raise max_steps "
+                "or add a time limit"
+            )
+        actions, state = model.predict(
+            obs, state=state, episode_start=episode_start, deterministic=deterministic
+        )
+        obs, rewards, dones, infos = venv.step(actions)
+        for i in range(n):
+            if done_count[i] >= targets[i]:
+                continue
+            if "original_reward" not in infos[i]:
+                raise ValueError(
+                    "env must be a VecCentroidReward (or a VecEnv of CentroidReward environments): its "
+                    "step infos have no 'original_reward'"
+                )
+            run_c[i] += float(rewards[i])
+            run_o[i] += float(infos[i]["original_reward"])
+            run_l[i] += 1
+            if dones[i]:
+                centroid.append(run_c[i])
+                original.append(run_o[i])
+                lengths.append(int(run_l[i]))
+                done_count[i] += 1
+                run_c[i] = run_o[i] = 0.0
+                run_l[i] = 0
+        episode_start = np.asarray(dones, dtype=bool)
+    return EpisodeReturns(np.array(centroid), np.array(original), np.array(lengths, dtype=np.int64))
 
 
 def _as_action(action: Any) -> Any:

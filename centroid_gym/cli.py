@@ -57,6 +57,8 @@ BENCHMARKS = (
 )
 #: The benchmarks on the sweep runner: the ones that take ``--backend/--address/--workers``.
 SWEEP_BENCHMARKS = ("transfer", "sample-complexity", "sb3-transfer", "bench-distributed")
+#: The benchmarks that keep one record per finished job (``--out-jobs DIR``): a rerun resumes.
+RESUMABLE_BENCHMARKS = ("transfer", "sample-complexity", "sb3-transfer")
 
 
 class CLIError(Exception):
@@ -167,7 +169,17 @@ def _tabular(env: Any, env_id: str, gamma: float) -> Any:
     try:
         return cg.TabularMDP.from_env(env, gamma=gamma)
     except TypeError as exc:
-        raise CLIError(f"{env_id!r} has no tabular model: {exc}") from None
+        from gymnasium import spaces
+
+        hint = ""
+        if isinstance(env.observation_space, spaces.Box):  # CartPole, MountainCar, Acrobot
+            hint = (
+                "; its observations are continuous (Box): discretise them with "
+                "centroid_envs.DiscretizeObservation (and cg.estimate_model for a model), or learn the "
+                "expert's policy with cg.LearnedCentroid, in Python (the 'Beyond tabular' guide, "
+                "docs/classic_control.md)"
+            )
+        raise CLIError(f"{env_id!r} has no tabular model: {str(exc).rstrip('.')}{hint}") from None
 
 
 def _progress(total: int, desc: str, progress: bool | None) -> Any:
@@ -526,6 +538,12 @@ def _bench(args: argparse.Namespace) -> int:
             f"{' and '.join(given)} is for the benchmarks on the sweep runner "
             f"({', '.join(SWEEP_BENCHMARKS)}), got {args.name!r}"
         )
+    if args.out_jobs is not None and args.name not in RESUMABLE_BENCHMARKS:
+        raise CLIError(
+            "--out-jobs is for the benchmarks that keep per-job records "
+            f"({', '.join(RESUMABLE_BENCHMARKS)}), "
+            f"got {args.name!r}"
+        )
     folder = _benchmarks_dir()
     script = folder / f"{args.name.replace('-', '_')}.py"
     if not script.is_file():
@@ -539,6 +557,8 @@ def _bench(args: argparse.Namespace) -> int:
     for flag in ("backend", "address", "workers"):
         if (value := getattr(args, flag)) is not None:
             cmd += [f"--{flag}", str(value)]
+    if args.out_jobs is not None:
+        cmd += ["--out-jobs", str(Path(args.out_jobs).resolve())]
     env = dict(os.environ)
     if not show_progress(args.progress):
         env["TQDM_DISABLE"] = "1"  # the scripts' own tqdm bars follow the same rule
@@ -575,6 +595,14 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 # -- the parser --------------------------------------------------------------------------
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser with errors in one line, naming the command and its ``--help``
+    (argparse prints the usage, then the error, and exits with status 2)."""
+
+    def error(self, message: str) -> Any:  # argparse's signature says NoReturn
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
 class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
     """Defaults in the help of every option that has one (not ``None``/``False``), and
     examples kept as written."""
@@ -614,14 +642,14 @@ def _parser() -> argparse.ArgumentParser:
     from centroid_gym import __version__
     from centroid_gym.scenarios import METHODS, SCENARIOS
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="centroid-gym",
         description="Reward centroids for inverse RL and transfer in tabular Gymnasium environments.",
         epilog=_CHAIN,
         formatter_class=_Formatter,
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
     common = [_common()]
 
     def command(name: str, help: str, description: str) -> argparse.ArgumentParser:
@@ -730,6 +758,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--address", default=None,
                    help="Ray cluster: 'auto' or ray://HOST:PORT (default: start a local Ray)")
     p.add_argument("--workers", type=_positive_int, default=None, help="jobs running at a time")
+    p.add_argument("--out-jobs", metavar="DIR", default=None,
+                   help="keep one record per finished job here; rerun with the same DIR to resume a killed "
+                        f"run ({', '.join(RESUMABLE_BENCHMARKS)})")
     p.set_defaults(func=_bench)
 
     p = command("demo", "the built-in scenario 1 end to end (under a minute)",
@@ -758,7 +789,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``centroid-gym`` console script; returns the exit status."""
     import gymnasium as gym
 
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args, unknown = parser.parse_known_args(argv)
+    if unknown:  # an option the command does not take: refused by that command's parser
+        sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        sub.choices[args.command].error(f"unrecognized arguments: {' '.join(unknown)}")
     handler = _log_to_stderr(args.quiet)
 
     def fail(exc: BaseException, status: int, prefix: str = "") -> int:
