@@ -361,8 +361,8 @@ def plot_results(results: dict[str, Any], pairs: list[str], *, steps: int, path:
             ax.plot(means[i], y[i], marker="D", markersize=6, color=colours[keys[i]], markeredgecolor="black",
                     markeredgewidth=0.6, clip_on=False, zorder=4)
         for yi, (m, e, at_floor) in enumerate(zip(means, errs, floor, strict=True)):
-            text = f"{m:.1f}" + (" (the floor)" if at_floor else "")
-            ax.text(m + e + 0.015 * span, yi, text, va="center", fontsize=7)
+            text = f"{m:.1f}" + (" (the lowest return possible)" if at_floor else "")
+            ax.text(m + e + (0.04 if at_floor else 0.015) * span, yi, text, va="center", fontsize=7)
         ax.set_xlim(worst - 0.03 * span, worst + 1.18 * span)
         ax.set_yticks(y, [label for _, label in METHODS], fontsize=8)
         ax.invert_yaxis()
