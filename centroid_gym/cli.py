@@ -616,7 +616,8 @@ class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescription
 _CHAIN = """examples (the chain on files):
   centroid-gym collect centroid_gym/GridWorld-v0 --episodes 50 --out demos.npz
   centroid-gym estimate demos.npz --model opt --out centroid.npz
-  centroid-gym transfer --centroid centroid.npz --target centroid_gym/GridWorld-reversed-v0
+  centroid-gym transfer --centroid centroid.npz --target centroid_gym/GridWorld-v0 \\
+      --target-kwargs '{"start": [0, 5], "slip": 0.2}' --target-gamma 0.95
 """
 
 

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import re
+import shlex
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -117,3 +120,41 @@ def test_seeded_minigrid_layout_through_the_chain(tmp_path, capsys):
     assert demos.metadata["layout_seed"] == 1 and demos.n_states == cg.Centroid.load(cent).n_states
     # The expert is optimal in its own layout, and so is planning on its centroid there.
     assert _rows((tmp_path / "t.md").read_text())[("0.9", "plan")][2] == 0.0
+
+
+
+README = Path(__file__).resolve().parent.parent / "README.md"
+
+
+def _readme_chain() -> tuple[list[list[str]], list[str]]:
+    """The README's three-command chain (its ``bash`` block that starts with ``centroid-gym
+    collect``) and the failure case its text gives after it, each command as argv without
+    the program name."""
+    text = README.read_text(encoding="utf-8")
+    blocks = re.findall(r"```bash\n(.*?)```", text, flags=re.S)
+    (block,) = [b for b in blocks if b.startswith("centroid-gym collect")]
+    chain = [shlex.split(c)[1:] for c in block.replace("\\\n", " ").strip().splitlines()]
+    (failure,) = re.findall(r"`(centroid-gym transfer [^`]*GridWorld-reversed-v0[^`]*)`", text)
+    return chain, shlex.split(failure)[1:]
+
+
+def _plan_score(out: str) -> float:
+    rows = _rows(out.split("\n\n")[1])
+    (score,) = [v[2] for (_, policy), v in rows.items() if policy == "plan"]
+    return score
+
+
+def test_readme_chain_prints_the_score_the_readme_quotes(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    (collect, estimate, transfer), failure = _readme_chain()
+    assert main(collect) == 0 and main(estimate) == 0
+    capsys.readouterr()
+    assert main(transfer) == 0
+    # The method works on this pair: close to optimal under the grid's own reward, and the
+    # README quotes the very number printed.
+    score = _plan_score(capsys.readouterr().out)
+    assert score < 0.1 and f"suboptimality **{score:.3f}**" in README.read_text(encoding="utf-8")
+    # The failure case it points to afterwards: reversed arrows, no better than uniform.
+    assert main(failure) == 0
+    score = _plan_score(capsys.readouterr().out)
+    assert score >= 1.0 and f"it prints {score:.3f}" in README.read_text(encoding="utf-8")
