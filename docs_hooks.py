@@ -3,7 +3,9 @@
 * ``on_files`` serves ``benchmarks/results/*.png`` and ``*.md`` (full runs; ``*_quick.*``
   are left out) under ``results/``, without a copy inside ``docs/``.
 * ``on_page_content`` shows the Sphinx roles of the docstrings (``:func:`plan```,
-  ``:class:`~centroid_gym.Centroid```) as plain code names in the API reference.
+  ``:class:`~centroid_gym.Centroid```) as plain code names in the API reference, and
+  wraps every table of :data:`WIDE` columns or more in ``<div class="cg-wide">``, which
+  ``docs/stylesheets/extra.css`` sets compact, one line per cell.
 * ``on_page_markdown`` replaces the line ``<!-- include transfer-summary -->`` of a page by
   the README's transfer summary (the table between its ``BEGIN``/``END transfer-summary``
   markers, which the transfer benchmark rewrites), so the site never shows a stale copy.
@@ -24,6 +26,9 @@ INCLUDE = "<!-- include transfer-summary -->"
 BEGIN, END = "<!-- BEGIN transfer-summary -->", "<!-- END transfer-summary -->"
 #: A Sphinx role as Markdown renders it: ``:func:<code>~pkg.name</code>``.
 ROLE = re.compile(r":(?:func|class|meth|mod|data|attr|exc|obj):<code>(~?)([^<]+)</code>")
+#: A table with at least this many columns is set compact (the benchmark results).
+WIDE = 7
+TABLE = re.compile(r"<table>.*?</table>", re.S)
 
 
 def _root(config: Any) -> Path:
@@ -63,6 +68,13 @@ def _role(m: re.Match[str]) -> str:
     return f"<code>{name}</code>"
 
 
+def _wide(m: re.Match[str]) -> str:
+    table = m.group(0)
+    head = table.split("</tr>", 1)[0]
+    return f'<div class="cg-wide">{table}</div>' if head.count("<th") >= WIDE else table
+
+
 def on_page_content(html: str, page: Any, config: Any, files: Files) -> str:
-    """Drop the Sphinx role prefixes of the docstrings (the names stay, as code)."""
-    return ROLE.sub(_role, html)
+    """Drop the Sphinx role prefixes of the docstrings (the names stay, as code); mark
+    the wide tables."""
+    return TABLE.sub(_wide, ROLE.sub(_role, html))

@@ -10,12 +10,17 @@ theme:
     - navigation.sections
     - navigation.top
     - content.code.copy
+    # The page's table of contents in the left navigation: the right-hand column goes to the
+    # content, so wide result tables and long code lines fit at 1280 px.
+    - toc.integrate
   palette:
     - scheme: default
 
 # Serves the benchmark figures and result tables of benchmarks/results/ under results/ (no copies in docs/).
 hooks:
   - docs_hooks.py
+extra_css:
+  - stylesheets/extra.css
 # The result tables are linked from the benchmark pages, not listed in the navigation.
 not_in_nav: |
   /results/*.md
@@ -31,6 +36,10 @@ markdown_extensions:
 
 plugins:
   - search
+  # Figures open full size on a click (a lightbox), so the many-panel figures can be read.
+  - glightbox:
+      zoomable: true
+      draggable: true
   - mkdocstrings:
       handlers:
         python:
