@@ -92,8 +92,9 @@ class _RewardVecEnv(VecEnvWrapper):
                 f"actions must be {self.num_envs} integers of the Discrete action space, "
                 f"got {describe(actions)}"
             )
-        columns = arr.reshape(self.num_envs).astype(np.int64) - self._a0
-        if columns.min() < 0 or columns.max() >= self._n_actions:  # a negative column would wrap
+        columns = arr.reshape(self.num_envs) - self._a0 if self._a0 else arr.reshape(self.num_envs)
+        # One comparison for both ends: a negative column is a huge unsigned one (and would wrap).
+        if (columns.astype(np.uint64, copy=False) >= self._n_actions).any():
             raise ValueError(
                 f"actions must lie in the Discrete action space [{self._a0}, {self._a0 + self._n_actions}), "
                 f"got {arr.reshape(-1)}"
@@ -111,12 +112,13 @@ class _RewardVecEnv(VecEnvWrapper):
         self._remember(obs)  # after an automatic reset: the first observation of the next episode
         self._ep_return += rewards
         self._ep_length += 1
-        for i, info in enumerate(infos):
-            info["original_reward"] = float(original[i])
-        for i in np.flatnonzero(dones):
-            infos[i]["centroid_episode"] = {"r": float(self._ep_return[i]), "l": int(self._ep_length[i])}
-            self._ep_return[i] = 0.0
-            self._ep_length[i] = 0
+        for info, r in zip(infos, original.tolist(), strict=True):
+            info["original_reward"] = r
+        if dones.any():
+            for i in np.flatnonzero(dones).tolist():
+                infos[i]["centroid_episode"] = {"r": float(self._ep_return[i]), "l": int(self._ep_length[i])}
+            self._ep_return[dones] = 0.0
+            self._ep_length[dones] = 0
         return obs, rewards, dones, infos
 
 
@@ -172,8 +174,8 @@ class VecCentroidReward(_RewardVecEnv):
 
     def _remember(self, obs: Any) -> None:
         arr = np.asarray(obs)
-        states = arr.reshape(self.num_envs).astype(np.int64) - self._o0
-        if arr.dtype.kind not in "iu" or states.min() < 0 or states.max() >= self._table.shape[0]:
+        states = arr.reshape(self.num_envs) - self._o0 if self._o0 else arr.reshape(self.num_envs)
+        if arr.dtype.kind not in "iu" or (states.astype(np.uint64, copy=False) >= self._table.shape[0]).any():
             raise ValueError(
                 f"observations must be integers of Discrete({self._table.shape[0]}, start={self._o0}), "
                 f"got {arr.reshape(-1)}"
