@@ -166,7 +166,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"Each figure is the median over {repeats} repeats of {env_steps:,} environment-steps "
                 "(the same pre-drawn actions for the three ways, from a seeded reset), divided by the "
                 "number of environment-steps; the three ways are timed alternately within each repeat. "
-                "'cost' is the time minus the raw VecEnv's (Monitor inside every copy in all three). One torch thread. "
+                "'cost' is the time minus the raw VecEnv's (Monitor inside every copy in all three). "
+                "One torch thread. "
                 f"Run time {total:.0f} s on a shared, loaded 2-core machine: read the ratios, not the "
                 "absolute times."
             )),
