@@ -39,8 +39,8 @@ printed form, ``1 / 0 / 1/A``, which on these grids without terminal states is t
 library's value plus ``1 / (1 - gamma)``).
 
 Torch runs on one thread: the networks are small and the cores shared. Each (target,
-model, agent) triple is one job of the sweep runner (``centroid_gym.sweep``): ``--backend
-ray [--address ADDR] [--workers K]`` trains the agents in parallel on Ray, and ``--out-jobs
+model, agent) triple is one job of the sweep runner (``centroid_gym.experiments.sweep``):
+``--backend ray [--address ADDR] [--workers K]`` trains the agents in parallel on Ray, and ``--out-jobs
 DIR`` keeps one record per finished agent (a rerun skips them).
 """
 
@@ -62,7 +62,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _timing import RESULTS_DIR, format_table, save_figure, write_markdown
 
 import centroid_gym as cg
-from centroid_gym.sweep import add_sweep_arguments, run_sweep, sweep_options
+from centroid_gym.experiments.sweep import add_sweep_arguments, run_sweep, sweep_options
 
 GAMMA = 0.95
 
