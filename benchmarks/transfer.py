@@ -48,7 +48,7 @@ from centroid_gym.experiments import (
     summarize,
 )
 from centroid_gym.experiments.sweep import add_sweep_arguments, run_sweep, sweep_options
-from centroid_gym.plotting import plot_curves
+from centroid_gym.plotting import contrast_text_color, plot_curves
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -538,7 +538,9 @@ def plot_table_heatmap(
                 if (g, m) in broken:
                     ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, color="0.75"))
                     label += " breaks c."
-                ax.text(j, i, label, ha="center", va="center", fontsize=7)
+                # The text colour that reads on the cell's colour (white on dark green or red).
+                cell = "0.75" if (g, m) in broken else im.cmap(im.norm(np.clip(v, 0.0, 1.5)))
+                ax.text(j, i, label, ha="center", va="center", fontsize=7, color=contrast_text_color(cell))
     ax.set_xticks(range(len(methods)), methods, fontsize=8, rotation=20, ha="right")
     ax.set_yticks(range(len(groups)), groups, fontsize=8)
     ax.set_title(title, fontsize=9)

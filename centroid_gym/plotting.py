@@ -14,8 +14,8 @@ A grid panel draws a policy on a ``rows x cols`` grid whose state index is
   the absorbing cell that holds most of the mass; cells never visited stay white;
 * the start cell is outlined red and the goal cell outlined green (outlines, so their
   shading stays visible); forbidden cells are hatched brown over their shading, holes
-  (FrozenLake) filled dark; cells outside a partial policy's domain (its support) are
-  hatched light grey and carry no arrow;
+  (FrozenLake) filled dark, a cliff (CliffWalking) dark red; cells outside a partial
+  policy's domain (its support) are hatched light grey and carry no arrow;
 * a panel can carry a flag, a second title line in orange with an orange frame, for a
   panel that differs from what a reader would expect (e.g. from the paper's figure), and
   a row of panels a caption above its legend, for what the marks cannot say.
@@ -52,6 +52,7 @@ __all__ = [
     "FROZENLAKE_DIRECTIONS",
     "GRID_DIRECTIONS",
     "PolicyPanel",
+    "contrast_text_color",
     "draw_policy",
     "plot_bars",
     "plot_curves",
@@ -70,6 +71,7 @@ _START = "#d62728"
 _GOAL = "#2ca02c"
 _FORBIDDEN = "#8c564b"
 _HOLE = "#3a3a3a"
+_CLIFF = "#8b1a1a"
 _UNIFORM = "#8a8a8a"
 _UNDEFINED = "#b0b0b0"
 _FLAG = "#d95f02"
@@ -117,6 +119,10 @@ _LEGEND: dict[str, tuple[Any, str]] = {
         lambda: Patch(facecolor=_HOLE, edgecolor=_HOLE),
         "hole (episode ends)",
     ),
+    "cliff": (
+        lambda: Patch(facecolor=_CLIFF, edgecolor=_CLIFF),
+        "cliff (a large penalty, back to the start)",
+    ),
     "undefined": (
         lambda: Patch(facecolor="white", edgecolor=_UNDEFINED, hatch="////", linewidth=0.5),
         "outside the policy's support (not defined)",
@@ -126,6 +132,18 @@ _LEGEND: dict[str, tuple[Any, str]] = {
 
 def _rgb(color: str) -> tuple[float, float, float]:
     return to_rgb(color)
+
+
+def contrast_text_color(background: Any) -> str:
+    """``"black"`` or ``"white"``, whichever reads better on ``background`` (any matplotlib
+    colour, e.g. ``cmap(norm(value))`` of a heatmap cell): the one of higher contrast by
+    the relative luminance of WCAG 2 (sRGB linearised, ``0.2126 R + 0.7152 G + 0.0722 B``).
+    Black wins above a luminance of about 0.18."""
+    rgb = np.asarray(to_rgb(background))
+    linear = np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4)
+    luminance = float(linear @ np.array([0.2126, 0.7152, 0.0722]))
+    # Contrast ratios (L1 + 0.05) / (L2 + 0.05) against white (L = 1) and black (L = 0).
+    return "black" if (luminance + 0.05) / 0.05 >= 1.05 / (luminance + 0.05) else "white"
 
 
 @dataclass(frozen=True)
@@ -149,6 +167,9 @@ class PolicyPanel:
     """``(S,)`` bool mask (or non-negative numbers) of goal cells, outlined green."""
     holes: np.ndarray | None = None
     """``(S,)`` bool mask of holes (cells that end the episode), filled dark, no arrows."""
+    cliff: np.ndarray | None = None
+    """``(S,)`` bool mask of cliff cells (a large penalty that sends the agent back to the
+    start, as in CliffWalking: it never stays there), filled dark red, no arrows."""
     flag: str = ""
     """A warning shown as a second, orange title line (and an orange frame)."""
 
@@ -205,6 +226,7 @@ def _draw(
     flag: str,
     scale: str,
     floor: float,
+    cliff: Any = None,
 ) -> set[str]:
     """Draw one panel; return the legend keys of the marks it holds."""
     rows = check_int(shape[0], name="shape[0]", minimum=1)
@@ -217,6 +239,7 @@ def _draw(
     forbidden_mask = _mask(forbidden, S, "forbidden")
     goal_mask = _mask(goal, S, "goal")
     hole_mask = _mask(holes, S, "holes")
+    cliff_mask = _mask(cliff, S, "cliff")
     defined = np.ones(S, dtype=bool) if domain is None else _mask(domain, S, "domain")
     marks: set[str] = set()
 
@@ -235,13 +258,16 @@ def _draw(
     if hole_mask.any():
         _cell_rects(ax, hole_mask, cols, facecolor=_HOLE, edgecolor=_HOLE, zorder=2.0)
         marks.add("hole")
+    if cliff_mask.any():
+        _cell_rects(ax, cliff_mask, cols, facecolor=_CLIFF, edgecolor=_CLIFF, zorder=2.0)
+        marks.add("cliff")
     if forbidden_mask.any():
         _cell_rects(
             ax, forbidden_mask, cols, facecolor=(*_rgb(_FORBIDDEN), 0.3), edgecolor=_FORBIDDEN,
             hatch="xx", linewidth=0.0, zorder=2.0,
         )
         marks.add("forbidden")
-    undefined = ~defined & ~hole_mask & ~forbidden_mask & ~goal_mask
+    undefined = ~defined & ~hole_mask & ~cliff_mask & ~forbidden_mask & ~goal_mask
     if undefined.any():
         _cell_rects(
             ax, undefined, cols, facecolor="none", edgecolor=_UNDEFINED, hatch="////", linewidth=0.0,
@@ -258,7 +284,7 @@ def _draw(
     r, c = np.divmod(np.arange(S), cols)
     dirs = np.asarray(directions, dtype=np.float64)
     moving = np.any(dirs != 0, axis=1)
-    shown = defined & ~hole_mask
+    shown = defined & ~hole_mask & ~cliff_mask
     uniform = shown & (np.ptp(pi, axis=1) <= _UNIFORM_ATOL) if pi.shape[1] > 1 else np.zeros(S, dtype=bool)
     live = (shown & ~uniform)[:, None] & (pi > _DRAW_MIN)
     # Arrows: one per (state, moving action) with probability above the threshold.
@@ -330,6 +356,7 @@ def draw_policy(
     title: str = "",
     goal: Any = None,
     holes: Any = None,
+    cliff: Any = None,
     flag: str = "",
     occupancy_scale: str = "log",
     occupancy_floor: float = 1e-3,
@@ -355,6 +382,8 @@ def draw_policy(
         goal: ``(S,)`` bool, goal cells, outlined green.
         holes: ``(S,)`` bool, cells that end the episode (FrozenLake's holes), filled
             dark and without arrows.
+        cliff: ``(S,)`` bool, cells that cost a large penalty and send the agent back to
+            the start (CliffWalking's cliff), filled dark red and without arrows.
         flag: a warning drawn as an orange second title line, with an orange frame.
         occupancy_scale: ``"log"`` (default: relative occupancy from ``occupancy_floor``
             to 1 on a log scale, so a path stays visible beside a dominant cell) or
@@ -370,6 +399,7 @@ def draw_policy(
     marks = _draw(
         ax, policy, shape=shape, occupancy=occupancy, start=start, forbidden=forbidden, domain=domain,
         goal=goal, holes=holes, directions=directions, title=title, flag=flag, scale=scale, floor=floor,
+        cliff=cliff,
     )
     if legend and marks:
         handles, labels = _legend_handles(marks)
@@ -463,6 +493,7 @@ def plot_policy_panels(
             domain=p.domain,
             goal=p.goal,
             holes=p.holes,
+            cliff=p.cliff,
             directions=directions,
             title=p.title,
             flag=p.flag,

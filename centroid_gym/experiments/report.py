@@ -21,6 +21,8 @@ import numpy as np
 
 from centroid_gym._io import atomic_open
 from centroid_gym.experiments.run import RESULT_FIELDS, ScenarioRun, expert_panel_inputs
+from centroid_gym.experiments.scenarios import EnvConfig, make_env
+from centroid_gym.mdp import TabularModel
 from centroid_gym.planning import occupancy
 from centroid_gym.plotting import PolicyPanel, plot_policy_panels
 
@@ -165,6 +167,16 @@ def _goal_cells(reward: np.ndarray) -> np.ndarray | None:
     return r[:, 0] == r.max()
 
 
+def _layout(config: EnvConfig, model: TabularModel) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """``(cliff, goal)`` masks ``(S,)`` of a grid the reward does not show: CliffWalking's
+    cliff (its ``_cliff`` layout) and goal (the only terminal state of its model); ``None``
+    for environments without a cliff."""
+    cliff = getattr(make_env(config).unwrapped, "_cliff", None)
+    if cliff is None or np.asarray(cliff).size != model.mdp.n_states:
+        return None, None
+    return np.asarray(cliff, dtype=bool).ravel(), np.asarray(model.mdp.terminal, dtype=bool)
+
+
 def plot_run(
     run: ScenarioRun,
     path: Any,
@@ -180,8 +192,10 @@ def plot_run(
     if sc.grid is None:
         raise ValueError(f"scenario {sc.name!r} has no grid layout to draw (its states are not cells)")
     expert = expert_panel_inputs(run)
-    goal = _goal_cells(run.source.reward)
-    panels = [PolicyPanel(run.expert, f"expert in M (gamma={sc.gamma:g})", goal=goal, **expert)]
+    cliff, goal = _layout(sc.source, run.source)
+    goal = _goal_cells(run.source.reward) if goal is None else goal
+    panels = [PolicyPanel(run.expert, f"expert in M (gamma={sc.gamma:g})", goal=goal, cliff=cliff, **expert)]
+    target_cliff, target_goal = _layout(sc.target, next(iter(run.targets.values())))
     wanted = [f"centroid-{sc.model}" if m == "centroid" else m for m in methods]
     for g, target in run.targets.items():
         forbidden = target.cost.max(axis=1) > 0 if sc.budget is not None else None
@@ -200,7 +214,8 @@ def plot_run(
                     occupancy=occupancy(target.mdp, pi),
                     start=np.asarray(target.mdp.initial),
                     forbidden=forbidden,
-                    goal=_goal_cells(target.reward),
+                    goal=_goal_cells(target.reward) if target_goal is None else target_goal,
+                    cliff=target_cliff,
                 )
             )
     # The arrows are actions, drawn as the move they make in M: a target that changes the
