@@ -46,6 +46,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import logging
 import math
 import os
 import re
@@ -216,19 +217,26 @@ def import_ray() -> Any:
         import ray
     except ImportError as exc:
         raise ImportError(
-            "backend='ray' needs Ray, which is not installed: pip install 'centroid-gym[distributed]'"
+            "backend='ray' needs Ray, which is not installed: pip install -e '.[distributed]' in the "
+            "project's checkout (make test installs it too)"
         ) from exc
     return ray
 
 
 def _connect(address: str | None, workers: int | None) -> Any:
-    """Ray, connected: the session already open in this process, else a new one."""
+    """Ray, connected: the session already open in this process, else a new one.
+
+    Ray's own messages below warnings (its INFO lines: "Started a local Ray instance",
+    "Connecting to existing Ray cluster", ...) are kept off standard error, where they
+    would break the sweep's progress bar into pieces; the jobs' own output and Ray's
+    warnings and errors still reach the driver."""
     ray = import_ray()
     if not ray.is_initialized():
+        quiet = {"log_to_driver": True, "logging_level": logging.WARNING}
         if address is None:  # a fresh local instance, never someone else's
-            ray.init(address="local", num_cpus=workers, include_dashboard=False, log_to_driver=True)
+            ray.init(address="local", num_cpus=workers, include_dashboard=False, **quiet)
         else:
-            ray.init(address=address, log_to_driver=True)
+            ray.init(address=address, **quiet)
     return ray
 
 
