@@ -102,6 +102,8 @@ __all__ = [
     "TabularMDP",
     "TabularModel",
     "Transitions",
+    "VecCentroidReward",
+    "VecLearnedCentroidReward",
     "__version__",
     "boltzmann_policy",
     "collect",
@@ -154,3 +156,14 @@ __all__ = [
 # ``import centroid_gym`` alone makes ``gym.make("centroid_gym/GridWorld-v0")`` work. Last:
 # centroid_envs imports the names above.
 import centroid_envs  # noqa: F401
+
+#: Names imported on first use: the VecEnv wrappers import Stable-Baselines3 (and torch).
+_LAZY = {"VecCentroidReward": "centroid_gym.vec_env", "VecLearnedCentroidReward": "centroid_gym.vec_env"}
+
+
+def __getattr__(name: str) -> object:
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'centroid_gym' has no attribute {name!r}")
