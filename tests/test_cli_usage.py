@@ -33,3 +33,26 @@ def test_argparse_errors_are_one_line_with_the_commands_help(capsys, argv, prog,
     assert len(lines) == 1, captured.err  # no usage block
     assert lines[0].startswith(f"{prog}: error: ") and needle in lines[0]
     assert lines[0].endswith(f"(see '{prog} --help')")
+
+
+def test_bench_passes_out_jobs_to_the_scripts_that_resume(tmp_path, monkeypatch, capsys):
+    import subprocess
+
+    calls = []
+    monkeypatch.setattr(subprocess, "call", lambda cmd, env: calls.append(cmd) or 0)
+    monkeypatch.chdir(tmp_path)
+    assert main(["bench", "sb3-transfer", "--quick", "--out-jobs", "jobs"]) == 0
+    (cmd,) = calls
+    i = cmd.index("--out-jobs")
+    assert cmd[i + 1] == str(tmp_path / "jobs")  # absolute: the script may run elsewhere
+    # A benchmark without per-job records refuses it before starting.
+    assert main(["bench", "speed", "--out-jobs", "jobs"]) == 2
+    assert "--out-jobs is for the benchmarks that keep per-job records" in capsys.readouterr().err
+    assert len(calls) == 1
+
+
+def test_collect_of_a_continuous_env_points_to_the_discretisation(capsys):
+    assert main(["collect", "CartPole-v1", "--out", "d.npz"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "has no tabular model" in err
+    assert "centroid_envs.DiscretizeObservation" in err and "cg.LearnedCentroid" in err
