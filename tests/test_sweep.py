@@ -101,7 +101,7 @@ def test_without_ray_serial_works_and_ray_says_how_to_install(monkeypatch):
 
     monkeypatch.setattr(builtins, "__import__", no_ray)
     assert run_sweep(square, [{"x": 4}])[0].result == {"x": 4, "y": 16}
-    with pytest.raises(ImportError, match=r"pip install 'centroid-gym\[distributed\]'"):
+    with pytest.raises(ImportError, match=r"pip install -e '\.\[distributed\]' in the project's checkout"):
         run_sweep(square, [{"x": 4}], backend="ray")
 
 
