@@ -216,9 +216,9 @@ def main(argv: list[str] | None = None) -> int:
     add_sweep_arguments(parser)
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
-    size, steps = (5, 15_000) if args.quick else (10, 60_000)
-    steps = args.steps or steps
-    t_start = time.perf_counter()
+    size, default_steps = (5, 15_000) if args.quick else (10, 60_000)
+    steps = args.steps or default_steps
+    budget = "the default" if steps == default_steps else f"--steps {steps}; the default is {default_steps:,}"
 
     # One job per (target, model, agent): independent runs, on this process or on Ray.
     names = list(agents(steps, args.seed))
@@ -258,7 +258,6 @@ def main(argv: list[str] | None = None) -> int:
         + ")."
     )
     print(table, "", verdict, sep="\n")
-    total = time.perf_counter() - t_start
 
     def true_range(target: str) -> str:
         vals = [s for (g, _, _), (_, _, s) in all_scores.items() if g == target]
@@ -303,8 +302,10 @@ def main(argv: list[str] | None = None) -> int:
             ),
             (
                 "Notes",
-                f"Seed {args.seed}; one torch thread per agent; {len(jobs)} agents trained in "
-                f"{total / 60:.0f} min on a shared, loaded 2-core machine (indicative only). Each agent "
+                f"Seed {args.seed}; {steps:,} steps per agent ({budget}); one torch thread per agent; "
+                f"{len(jobs)} agents, "
+                f"{sum(r.result['seconds'] for r in results) / 60:.0f} min of training in all (the sum "
+                "of the jobs' times) on a shared, loaded 2-core machine (indicative only). Each agent "
                 "is one job of the sweep runner, so this table is the same whether the agents trained "
                 "one after the other or in parallel on Ray.",
             ),
