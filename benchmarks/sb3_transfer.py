@@ -259,9 +259,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(table, "", verdict, sep="\n")
 
+    def score_range(target: str, which: int) -> str:
+        vals = [f"{v[which]:.3f}" for (g, _, _), v in all_scores.items() if g == target]
+        lo, hi = min(vals, key=float), max(vals, key=float)
+        return f"{lo} for every agent" if lo == hi else f"{lo} to {hi}"
+
     def true_range(target: str) -> str:
-        vals = [s for (g, _, _), (_, _, s) in all_scores.items() if g == target]
-        return f"{min(vals):.3f} to {max(vals):.3f}" if vals else "-"
+        return score_range(target, 2)
 
     outcome = []
     if "shift" in args.targets:
@@ -274,8 +278,9 @@ def main(argv: list[str] | None = None) -> int:
     if "reversed" in args.targets:
         outcome.append(
             f"**The failure case** (reversed arrows, start {target_kwargs('reversed', size)['start']}): "
-            "every agent optimises the centroid as well as planning does, and the true score is "
-            f"{true_range('reversed')}: no better than the uniform policy. The centroid replays the "
+            f"the agents' centroid score is {score_range('reversed', 1)} (1 = as good as planning on "
+            f"it), and the true score {true_range('reversed')}: no better than the uniform policy. The "
+            "centroid replays the "
             "expert's actions, which under reversed dynamics lead away from the goal (a property of the "
             "method, not of the agents; see the transfer benchmark's reversed scenarios)."
         )
