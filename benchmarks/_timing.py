@@ -1,15 +1,14 @@
-"""Small helpers shared by the benchmarks: timing, peak memory, result files.
+"""Small helpers shared by the benchmarks: timing and peak memory (the result files are
+:mod:`_results`, whose writers are re-exported here for the scripts that import them
+from this module).
 
-Only the standard library at import time (matplotlib and the library's file writer are
-imported when a file is saved), so a benchmark can also run this module under another
-interpreter.
+Only the standard library at import time, so a benchmark can also run this module under
+another interpreter.
 
     seconds, result = median_time(lambda: solve(mdp), repeats=5)
     episodes = step_loop(env, actions)  # the raw stepping a wrapper's overhead is timed on
     run = run_child([sys.executable, __file__, "--child", "big"], timeout=600)
-    run.peak_rss_bytes, run.seconds, run.stdout
-    write_markdown(RESULTS_DIR / "x.md", "Title", headers, rows, notes=["..."])
-    save_figure(fig, RESULTS_DIR / "x.png")
+    run.peak_rss_bytes, run.cpu_seconds, run.seconds, run.stdout
 """
 
 from __future__ import annotations
@@ -24,10 +23,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
-T = TypeVar("T")
+from _results import (  # noqa: F401  (re-exported: the writers live in _results)
+    RESULTS_DIR,
+    fmt_bytes,
+    fmt_seconds,
+    format_table,
+    save_figure,
+    write_markdown,
+    write_text,
+)
 
-#: Where every benchmark writes its tables and figures.
-RESULTS_DIR = Path(__file__).resolve().parent / "results"
+T = TypeVar("T")
 #: Scratch space of the benchmarks (git-ignored): data handed to child processes, venvs.
 CACHE_DIR = Path(__file__).resolve().parent / ".cache"
 
@@ -73,6 +79,9 @@ class ChildRun:
     peak_rss_bytes: int
     """Peak resident memory of that process alone (``ru_maxrss`` from ``wait4``): it
     counts allocations made by C and Fortran code too, which ``tracemalloc`` misses."""
+    cpu_seconds: float = 0.0
+    """User plus system CPU time of that process (``wait4``): less moved by other work on a
+    shared machine than the wall time."""
 
     @property
     def timed_out(self) -> bool:
@@ -109,56 +118,5 @@ def run_child(
         out.seek(0)
         err.seek(0)
         # Linux reports ru_maxrss in KiB.
-        return ChildRun(code, out.read(), err.read(), seconds, int(usage.ru_maxrss) * 1024)
-
-
-def write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` whole: a temporary file beside it, then ``os.replace``."""
-    from centroid_gym._io import atomic_open  # not at import time: children run elsewhere
-
-    with atomic_open(path, "w") as fh:
-        fh.write(text)
-
-
-def format_table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
-    """A markdown table (also readable as plain text on a terminal)."""
-    cells = [[str(h) for h in headers]] + [[str(c) for c in row] for row in rows]
-    widths = [max(len(row[i]) for row in cells) for i in range(len(headers))]
-
-    def line(row: Sequence[str]) -> str:
-        return "| " + " | ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)) + " |"
-
-    rule = "|" + "|".join("-" * (w + 2) for w in widths) + "|"
-    return "\n".join([line(cells[0]), rule, *(line(r) for r in cells[1:])])
-
-
-def write_markdown(path: Path, sections: Sequence[tuple[str, str]], *, title: str) -> str:
-    """Write a markdown file of ``title`` and ``(heading, body)`` sections; return its text."""
-    parts = [f"# {title}", ""]
-    for heading, body in sections:
-        parts += [f"## {heading}", "", body.rstrip(), ""]
-    text = "\n".join(parts)
-    write_text(path, text)
-    return text
-
-
-def save_figure(fig: Any, path: Path) -> None:
-    """Save a matplotlib figure as PNG, whole (temporary file, then ``os.replace``)."""
-    from centroid_gym._io import atomic_open
-
-    with atomic_open(path, "wb") as fh:
-        fig.savefig(fh, format="png", dpi=120, bbox_inches="tight")
-
-
-def fmt_seconds(seconds: float | None) -> str:
-    """``1.23 s`` / ``45.6 ms`` / ``-`` for a missing figure."""
-    if seconds is None:
-        return "-"
-    return f"{seconds * 1e3:.1f} ms" if seconds < 1 else f"{seconds:.2f} s"
-
-
-def fmt_bytes(n: int | None) -> str:
-    """``1.23 GiB`` / ``456 MiB``."""
-    if n is None:
-        return "-"
-    return f"{n / 2**30:.2f} GiB" if n >= 2**30 else f"{n / 2**20:.0f} MiB"
+        return ChildRun(code, out.read(), err.read(), seconds, int(usage.ru_maxrss) * 1024,
+                        usage.ru_utime + usage.ru_stime)

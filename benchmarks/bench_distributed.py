@@ -44,7 +44,7 @@ import numpy as np  # noqa: E402
 from _timing import RESULTS_DIR, format_table, save_figure, write_markdown  # noqa: E402
 
 import centroid_gym as cg  # noqa: E402
-from centroid_gym.experiments import sweep  # noqa: E402
+from centroid_gym import _ray  # noqa: E402
 from centroid_gym.experiments.sweep import run_sweep  # noqa: E402
 
 #: Jobs per Ray task in the batched run of the sample-complexity sweep.
@@ -260,7 +260,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"{n_noop} trivial jobs through `run_sweep`: {s_noop:.3f} s serially, {s_noop_ray:.3f} s "
                 f"on Ray with {workers} workers, so about **{overhead * 1e3:.2f} ms per task** "
                 "(submission, scheduling, the result's round trip, bookkeeping; the driver keeps "
-                f"{max(sweep._MIN_WINDOW, sweep._WINDOW_PER_CPU * workers)} tasks submitted ahead), "
+                f"{max(_ray._MIN_WINDOW, _ray._WINDOW_PER_CPU * workers)} tasks submitted ahead), "
                 "paid once per job. "
                 "Jobs of a second or more amortise it to under 1%; the sample-complexity jobs, about "
                 f"{s_serial / len(jobs) * 1e3:.0f} ms each, do not: "

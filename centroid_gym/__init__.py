@@ -5,152 +5,121 @@ centroid of the feasible reward set, and plan or train (tabular or Stable-Baseli
 agents) with that reward in a changed environment.
 """
 
-from importlib.metadata import PackageNotFoundError, version
+from __future__ import annotations
 
-# Reward centroids, the reward wrapper and agents (agents, centroids, wrappers).
-from centroid_gym.agents import EpisodeReturns, QLearning, evaluate_returns, sb3_policy_table, train_sb3
+import importlib
+import importlib.util
+from typing import Any
 
-# Expert demonstrations (behavior, data, recording, states): experts, datasets, recording.
-from centroid_gym.behavior import expert_policy
-from centroid_gym.centroids import (
-    Centroid,
-    estimate_centroid,
-    exact_centroid,
-    sample_bound,
-    transfer,
-    visit_probability,
-)
-from centroid_gym.counts import Counts
-from centroid_gym.data import DatasetError, Demonstrations
-from centroid_gym.distributed import collect_counts, collect_shards
+from centroid_gym.registration import register_envs
 
-# Transfer metrics (evaluation): suboptimality, expected suboptimality, L1, violation.
-from centroid_gym.evaluation import (
-    Estimate,
-    PriorCriterion,
-    constraint_violation,
-    control_variate_mean,
-    expected_cost,
-    expected_suboptimality,
-    normalized_regret,
-    normalized_suboptimality,
-    occupancy_l1,
-    optimal_values,
-    policy_value,
-    prior_criterion,
-    prior_suboptimality,
-)
-from centroid_gym.experiments.sweep import JobResult, run_sweep
+# Every public name and the module that defines it, in the groups of the API reference
+# (docs/api/). A module is imported when one of its names is first used, so
+# ``import centroid_gym`` loads neither scipy, torch, MiniGrid nor pygame.
+_GROUPS: dict[str, dict[str, tuple[str, ...]]] = {
+    # Model and planning (docs/api/model.md): the MDP without reward, its estimate from
+    # data, the planners and the occupancy-measure LP.
+    "model and planning": {
+        "mdp": ("TabularMDP", "TabularModel"),
+        "model_estimation": ("EmpiricalModel", "Transitions", "estimate_model",
+                             "transitions_from_demonstrations"),
+        "planning": (
+            "ConvergenceWarning",
+            "boltzmann_policy",
+            "greedy_policy",
+            "occupancy",
+            "plan",
+            "policy_evaluation",
+            "policy_transitions",
+            "soft_value_iteration",
+            "support",
+            "value_iteration",
+        ),
+        "lp": ("constrained_plan", "flow_constraints", "policy_from_occupancy"),
+    },
+    # Demonstrations (docs/api/data.md): experts, recording (serial or in shards), the
+    # dataset and its counts, states of non-Discrete spaces.
+    "demonstrations": {
+        "behavior": ("expert_policy",),
+        "data": ("DatasetError", "Demonstrations"),
+        "recorder": ("ExpertRecorder",),
+        "recording": ("collect", "sample_demonstrations"),
+        "distributed": ("collect_counts", "collect_shards"),
+        "counts": ("Counts",),
+        "states": ("state_mapper",),
+    },
+    # Centroids (docs/api/centroids.md): closed forms, estimators and bounds, the feasible
+    # set, and the learned centroid beyond tabular states.
+    "centroids": {
+        "centroids": ("Centroid", "estimate_centroid", "exact_centroid", "sample_bound", "transfer",
+                      "visit_probability"),
+        "feasible": ("feasible_reward_mean", "sample_feasible_rewards", "sample_hypercube_rewards"),
+        "learned": ("LearnedCentroid", "LearnedCentroidReward", "ObservationDataset", "collect_observations",
+                    "termination_penalty"),
+    },
+    # Wrappers and agents (docs/api/agents.md): the reward wrapper, tabular Q-learning and
+    # the Stable-Baselines3 helpers.
+    "wrappers and agents": {
+        "wrappers": ("CentroidReward",),
+        "agents": ("EpisodeReturns", "QLearning", "evaluate_returns", "sb3_policy_table", "train_sb3"),
+    },
+    # Evaluation (docs/api/evaluation.md): suboptimality, the prior criterion, L1, violation.
+    "evaluation": {
+        "evaluation": (
+            "Estimate",
+            "PriorCriterion",
+            "constraint_violation",
+            "control_variate_mean",
+            "expected_cost",
+            "expected_suboptimality",
+            "normalized_regret",
+            "normalized_suboptimality",
+            "occupancy_l1",
+            "optimal_values",
+            "policy_value",
+            "prior_criterion",
+            "prior_suboptimality",
+        ),
+    },
+    # Experiments (docs/api/experiments.md): the sweep runner; scenarios, methods, runs and
+    # reports are in centroid_gym.experiments.
+    "experiments": {
+        "experiments.sweep": ("JobResult", "run_sweep"),
+    },
+}
+_MODULE_OF = {name: module for group in _GROUPS.values() for module, names in group.items() for name in names}
 
-# Feasible-set sampling (feasible): random rewards of the expert's feasible set.
-from centroid_gym.feasible import feasible_reward_mean, sample_feasible_rewards, sample_hypercube_rewards
+__all__ = sorted([*_MODULE_OF, "__version__"])
 
-# Foundation: the model and the planners.
-from centroid_gym.learned import (
-    LearnedCentroid,
-    LearnedCentroidReward,
-    ObservationDataset,
-    collect_observations,
-    termination_penalty,
-)
-from centroid_gym.lp import constrained_plan, flow_constraints, policy_from_occupancy
-from centroid_gym.mdp import TabularMDP, TabularModel
-from centroid_gym.model_estimation import (
-    EmpiricalModel,
-    Transitions,
-    estimate_model,
-    transitions_from_demonstrations,
-)
-from centroid_gym.planning import (
-    ConvergenceWarning,
-    boltzmann_policy,
-    greedy_policy,
-    occupancy,
-    plan,
-    policy_evaluation,
-    policy_transitions,
-    soft_value_iteration,
-    support,
-    value_iteration,
-)
-from centroid_gym.recording import ExpertRecorder, collect, sample_demonstrations
-from centroid_gym.states import state_mapper
-from centroid_gym.wrappers import CentroidReward
 
-try:
-    __version__ = version("centroid-gym")
-except PackageNotFoundError:  # running from a source tree that is not installed
-    __version__ = "0.0.0"
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
 
-__all__ = [
-    "Centroid",
-    "CentroidReward",
-    "ConvergenceWarning",
-    "Counts",
-    "DatasetError",
-    "Demonstrations",
-    "EmpiricalModel",
-    "EpisodeReturns",
-    "Estimate",
-    "ExpertRecorder",
-    "JobResult",
-    "LearnedCentroid",
-    "LearnedCentroidReward",
-    "ObservationDataset",
-    "PriorCriterion",
-    "QLearning",
-    "TabularMDP",
-    "TabularModel",
-    "Transitions",
-    "__version__",
-    "boltzmann_policy",
-    "collect",
-    "collect_counts",
-    "collect_observations",
-    "collect_shards",
-    "constrained_plan",
-    "constraint_violation",
-    "control_variate_mean",
-    "estimate_centroid",
-    "estimate_model",
-    "evaluate_returns",
-    "exact_centroid",
-    "expected_cost",
-    "expected_suboptimality",
-    "expert_policy",
-    "feasible_reward_mean",
-    "flow_constraints",
-    "greedy_policy",
-    "normalized_regret",
-    "normalized_suboptimality",
-    "occupancy",
-    "occupancy_l1",
-    "optimal_values",
-    "plan",
-    "policy_evaluation",
-    "policy_from_occupancy",
-    "policy_transitions",
-    "policy_value",
-    "prior_criterion",
-    "prior_suboptimality",
-    "run_sweep",
-    "sample_bound",
-    "sample_demonstrations",
-    "sample_feasible_rewards",
-    "sample_hypercube_rewards",
-    "sb3_policy_table",
-    "soft_value_iteration",
-    "state_mapper",
-    "support",
-    "termination_penalty",
-    "train_sb3",
-    "transfer",
-    "transitions_from_demonstrations",
-    "value_iteration",
-    "visit_probability",
-]
+    try:
+        return version("centroid-gym")
+    except PackageNotFoundError:  # running from a source tree that is not installed
+        return "0.0.0"
 
-# The environment suite registers its ids (namespace ``centroid_gym/``) when imported, so
-# ``import centroid_gym`` alone makes ``gym.make("centroid_gym/GridWorld-v0")`` work. Last:
-# centroid_envs imports the names above.
-import centroid_envs  # noqa: F401
+
+def __getattr__(name: str) -> Any:
+    if name == "__version__":  # read from the installed metadata on first use
+        globals()[name] = value = _version()
+        return value
+    module = _MODULE_OF.get(name)
+    if module is None:
+        if not name.startswith("__") and importlib.util.find_spec(f"{__name__}.{name}") is not None:
+            return importlib.import_module(f"{__name__}.{name}")  # a submodule: cg.planning, ...
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value  # later lookups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
+
+# The ``centroid_gym/`` ids (string entry points into the environment suite, which is
+# imported by the first gym.make of one of them): ``import centroid_gym`` alone makes
+# ``gym.make("centroid_gym/GridWorld-v0")`` work.
+register_envs()

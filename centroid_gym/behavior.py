@@ -8,13 +8,14 @@ Boltzmann-rational over the optimal Q-function (BIRL, eq. ``eq: BIRL``).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from centroid_gym._checks import check_choice, check_positive, check_reward
-from centroid_gym.mdp import TabularMDP, check_mdp
-from centroid_gym.planning import boltzmann_policy, greedy_policy, soft_value_iteration, value_iteration
+
+if TYPE_CHECKING:
+    from centroid_gym.mdp import TabularMDP
 
 __all__ = ["MODELS", "expert_policy"]
 
@@ -60,6 +61,10 @@ def expert_policy(
         ValueError, TypeError: on an unknown model, a reward of the wrong shape, or a
             temperature that is not a positive number.
     """
+    # Imported here: MODELS alone (the command line's choices) needs no scipy.
+    from centroid_gym.mdp import check_mdp
+    from centroid_gym.planning import boltzmann_policy, greedy_policy, soft_value_iteration, value_iteration
+
     check_mdp(mdp)
     model = check_choice(model, MODELS, name="model")
     r = check_reward(reward, mdp.n_states, mdp.n_actions)

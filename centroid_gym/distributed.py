@@ -29,10 +29,10 @@ import numpy as np
 
 from centroid_gym._checks import check_bool, check_int, describe
 from centroid_gym._progress import show_progress
+from centroid_gym._ray import _check_options, import_ray, ray_map
 from centroid_gym.counts import Counts
 from centroid_gym.data import Demonstrations, _check_json
-from centroid_gym.experiments.sweep import _check_options, import_ray, ray_map
-from centroid_gym.recording import collect, env_metadata
+from centroid_gym.recorder import env_metadata, record_episodes
 from centroid_gym.states import StateFn
 
 __all__ = ["DEFAULT_EPISODES_PER_SHARD", "collect_counts", "collect_shards", "shard_plan"]
@@ -63,7 +63,7 @@ def _collect_one(env_source: Any, policy: Any, n: int, shard_seed: int, options:
     env = env_source if isinstance(env_source, gym.Env) else gym.make(env_source)
     try:
         # One bar, over shards, on the driver: none per shard (progress=False used to show them).
-        demos = collect(env, policy, n_episodes=n, seed=shard_seed, progress=False, **options)
+        demos = record_episodes(env, policy, n_episodes=n, seed=shard_seed, progress=False, **options)
     finally:
         if env is not env_source:
             env.close()

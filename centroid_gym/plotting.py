@@ -45,6 +45,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
 
 from centroid_gym._checks import as_float_array, check_int, check_policy, describe
+from centroid_gym._grid import CLIFFWALKING_DIRECTIONS, FROZENLAKE_DIRECTIONS, GRID_DIRECTIONS
 from centroid_gym._io import atomic_open
 
 __all__ = [
@@ -59,12 +60,6 @@ __all__ = [
     "save_figure",
 ]
 
-#: ``(d_row, d_col)`` per action of ``centroid_gym/GridWorld-v0``: left, right, up, down, stay.
-GRID_DIRECTIONS: tuple[tuple[int, int], ...] = ((0, -1), (0, 1), (-1, 0), (1, 0), (0, 0))
-#: FrozenLake's actions: left, down, right, up.
-FROZENLAKE_DIRECTIONS: tuple[tuple[int, int], ...] = ((0, -1), (1, 0), (0, 1), (-1, 0))
-#: CliffWalking's actions: up, right, down, left.
-CLIFFWALKING_DIRECTIONS: tuple[tuple[int, int], ...] = ((-1, 0), (0, 1), (1, 0), (0, -1))
 
 _START = "#d62728"
 _GOAL = "#2ca02c"

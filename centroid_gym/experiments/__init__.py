@@ -21,6 +21,7 @@ from typing import Any
 #: Public name -> the module of this package that defines it.
 _EXPORTS = {
     "scenarios": (
+        "MINIGRID_WRAPPER",
         "SCENARIOS",
         "SLIP_SCENARIOS",
         "SLIP_SWEEP",

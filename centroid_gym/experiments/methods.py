@@ -23,13 +23,15 @@ import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from centroid_gym._checks import describe
-from centroid_gym.experiments.scenarios import Scenario
-from centroid_gym.mdp import TabularMDP, TabularModel
+
+if TYPE_CHECKING:  # the registry imports no solver: each method imports its own when run
+    from centroid_gym.experiments.scenarios import Scenario
+    from centroid_gym.mdp import TabularMDP, TabularModel
 
 __all__ = ["METHODS", "NEEDS", "Diagnostic", "FittedReward", "Method", "RunContext", "get_method"]
 
@@ -78,7 +80,7 @@ class RunContext:
 
 
 #: ``plan(context, target_mdp, cost, budget) -> (S, A) policy`` on ``M'``.
-PlanFn = Callable[[RunContext, TabularMDP, Any, Any], np.ndarray]
+PlanFn = Callable[[RunContext, "TabularMDP", Any, Any], np.ndarray]
 
 
 @dataclass(frozen=True)

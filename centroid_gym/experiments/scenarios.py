@@ -20,17 +20,21 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from types import MappingProxyType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import gymnasium as gym
 import numpy as np
 
 from centroid_gym._checks import check_choice, check_int, check_positive, describe
-from centroid_gym.behavior import MODELS, expert_policy
-from centroid_gym.mdp import TabularMDP, TabularModel
-from centroid_gym.plotting import CLIFFWALKING_DIRECTIONS, FROZENLAKE_DIRECTIONS, GRID_DIRECTIONS
+from centroid_gym._grid import CLIFFWALKING_DIRECTIONS, FROZENLAKE_DIRECTIONS, GRID_DIRECTIONS
+from centroid_gym.behavior import MODELS
+
+if TYPE_CHECKING:  # the models are made on demand: listing the scenarios imports no scipy
+    import gymnasium as gym
+
+    from centroid_gym.mdp import TabularModel
 
 __all__ = [
+    "MINIGRID_WRAPPER",
     "SCENARIOS",
     "SLIP_SCENARIOS",
     "SLIP_SWEEP",
@@ -58,15 +62,22 @@ class EnvConfig:
     (``MiniGrid-FourRooms-v0``); ``None`` for fixed layouts."""
 
 
+#: The wrapper that makes a MiniGrid environment tabular, as an entry point into the
+#: environment suite: loaded by name (as Gymnasium loads the ids of
+#: :mod:`centroid_gym.registration`), so the library imports nothing of the suite.
+MINIGRID_WRAPPER = "centroid_envs.minigrid_tabular:MiniGridTabular"
+
+
 def make_env(config: EnvConfig) -> gym.Env:
-    """The environment ``config`` describes (registering the suite first)."""
-    import centroid_envs  # noqa: F401  (registers the centroid_gym/ ids)
+    """The environment ``config`` describes."""
+    import gymnasium as gym
+    from gymnasium.envs.registration import load_env_creator
 
+    # Loading the wrapper imports MiniGrid, which registers its ids: before gym.make.
+    wrapper = load_env_creator(MINIGRID_WRAPPER) if config.minigrid else None
     env = gym.make(config.id, **dict(config.kwargs))
-    if config.minigrid:
-        from centroid_envs import MiniGridTabular
-
-        env = MiniGridTabular(env, seed=config.layout_seed)
+    if wrapper is not None:
+        env = wrapper(env, seed=config.layout_seed)
     return env
 
 
@@ -383,6 +394,9 @@ def get_scenario(name: str) -> Scenario:
 
 def source_model(scenario: Scenario) -> tuple[TabularModel, np.ndarray]:
     """The model of ``M`` and the expert's policy there (deterministic in the scenario)."""
+    from centroid_gym.behavior import expert_policy
+    from centroid_gym.mdp import TabularMDP
+
     env = make_env(scenario.source)
     source = TabularMDP.from_env(env, gamma=scenario.gamma)
     env.close()
@@ -393,6 +407,8 @@ def source_model(scenario: Scenario) -> tuple[TabularModel, np.ndarray]:
 def target_model(scenario: Scenario, gamma: float) -> TabularModel:
     """The model of ``M'`` at discount ``gamma``: the target environment, mixed with the
     source's dynamics by ``target_mix`` and started at ``target_start`` when they are set."""
+    from centroid_gym.mdp import TabularMDP, TabularModel
+
     env = make_env(scenario.target)
     model = TabularMDP.from_env(env, gamma=gamma)
     env.close()

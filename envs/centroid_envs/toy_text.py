@@ -11,6 +11,7 @@ from gymnasium.envs.toy_text.taxi import TaxiEnv
 
 from centroid_gym import TabularMDP, TabularModel
 from centroid_gym._checks import check_int
+from centroid_gym.registration import FROZEN_LAKE_SHIFTED_MAP
 
 __all__ = [
     "FROZEN_LAKE_SHIFTED_MAP",
@@ -18,10 +19,6 @@ __all__ = [
     "FrozenLakeTabularEnv",
     "TaxiTabularEnv",
 ]
-
-#: The 4x4 lake of the map-shift target: the holes of the standard map at (1, 3) and
-#: (2, 3) move to (2, 1) and (1, 2); start, goal and the hole at (3, 0) stay.
-FROZEN_LAKE_SHIFTED_MAP = ("SFFF", "FHHF", "FHFF", "HFFG")
 
 
 class _TableView:
