@@ -71,6 +71,8 @@ nav:
       - Command line: cli.md
       - Distributed sweeps: distributed.md
       - Reliability: reliability.md
+      - Architecture: architecture.md
+      - Contributing: contributing.md
   - Results:
       - Transfer benchmark: transfer.md
       - Benchmarks: benchmarks.md
@@ -80,7 +82,7 @@ nav:
       - Demonstrations: api/data.md
       - Centroids: api/centroids.md
       - Wrappers and agents: api/agents.md
-      - Evaluation and plotting: api/evaluation.md
+      - Evaluation: api/evaluation.md
       - Experiments: api/experiments.md
       - Baselines: api/baselines.md
       - Environments: api/envs.md

@@ -4,7 +4,7 @@ Every file goes through :mod:`centroid_gym.experiments.report` (written whole: a
 temporary file beside it, then renamed), so a reader never sees half a table. A
 benchmark names its results once::
 
-    out = Results("limits", quick=args.quick)          # limits.md / limits_quick.md
+    out = ResultFiles("limits", quick=args.quick)      # limits.md / limits_quick.md
     print(out.write_markdown([("Heading", format_table(headers, rows))], title="..."))
     fig, ax = out.subplots(figsize=(8, 4))               # an Agg figure
     ...
@@ -96,7 +96,7 @@ def fmt_bytes(n: int | None) -> str:
     return f"{n / 2**30:.2f} GiB" if n >= 2**30 else f"{n / 2**20:.0f} MiB"
 
 
-class Results:
+class ResultFiles:
     """The results files of one benchmark run: ``<name>.md``, ``<name>.png`` and any other
     ``<name><suffix>``, with ``_quick`` after the name for a quick run, under ``out``."""
 

@@ -44,7 +44,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _timing import RESULTS_DIR, format_table, save_figure, write_markdown
+from _results import ResultFiles, format_table
 from centroid_envs.gridworld import GridWorldEnv
 
 import centroid_gym as cg
@@ -227,15 +227,14 @@ def main() -> None:
     verdict = f"ours is {me['speedup']:.1f}x faster per gradient step (target: >= 10x)"
     print(table, "\n\n", pw_table, "\n\n", me_table, "\n", verdict, sep="")
 
-    name = "baselines_quick" if args.quick else "baselines"
+    out = ResultFiles("baselines", quick=args.quick)
     notes = (
         "Measured on a shared 2-core machine while other work ran: absolute times are noisy; "
         "the ratios compare methods timed back to back in the same run (medians). "
         "Published PolicyWalk runs (Bajgar et al. 2024, 10^6 steps, their machine): 646 s on 6x6 "
         "and 2466 s on 12x12; the last column above extrapolates our per-step time linearly."
     )
-    write_markdown(
-        RESULTS_DIR / f"{name}.md",
+    out.write_markdown(
         [
             ("Baselines against the centroid (gamma 0.9, 50 demonstration pairs, reversed target)", table),
             ("PolicyWalk chain", pw_table),
@@ -244,12 +243,7 @@ def main() -> None:
         ],
         title="Baselines: wall time",
     )
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(8, 4))
+    fig, ax = out.subplots(figsize=(8, 4))
     names = list(infos[0]["median"])
     x = np.arange(len(names))
     for k, info in enumerate(infos):
@@ -260,7 +254,7 @@ def main() -> None:
     ax.set_ylabel("median wall time (s)")
     ax.set_title("Baselines vs the closed-form centroid")
     ax.legend()
-    save_figure(fig, RESULTS_DIR / f"{name}.png")
+    out.save_figure(fig)
 
 
 if __name__ == "__main__":

@@ -36,7 +36,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _timing import RESULTS_DIR, format_table, median_time, run_child, save_figure, write_markdown
+from _results import ResultFiles, format_table
+from _timing import median_time, run_child
 
 LEVELS = (None, 1, 3, 6, 9)
 #: The default level is the fastest whose files are at most this much larger than level 9's.
@@ -278,9 +279,8 @@ def main() -> None:
         "about its arrays as int64 (the 'arrays held' column) plus the narrow on-disk copy of one array "
         "while it is widened."
     )
-    name = "limits_quick" if args.quick else "limits"
-    text = write_markdown(
-        RESULTS_DIR / f"{name}.md",
+    out = ResultFiles("limits", quick=args.quick)
+    text = out.write_markdown(
         [
             (f"compress= levels, {T:,} transitions", t_z),
             ("Choice of the default level", notes_z),
@@ -291,12 +291,7 @@ def main() -> None:
     )
     print(text)
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig, (ax1, ax2) = out.subplots(1, 2, figsize=(11, 4.2))
     for (label, r), marker in zip(results.items(), ("o", "s"), strict=True):
         xs = [r[lv][0] for lv in LEVELS]
         ys = [r[lv][2] for lv in LEVELS]
@@ -329,7 +324,7 @@ def main() -> None:
     ax2.set_xlabel("peak resident memory of the call, MiB")
     ax2.set_title("memory a file or a call costs")
     fig.tight_layout()
-    save_figure(fig, RESULTS_DIR / f"{name}.png")
+    out.save_figure(fig)
 
 
 if __name__ == "__main__":

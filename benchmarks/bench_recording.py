@@ -31,7 +31,8 @@ import gymnasium as gym
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _timing import RESULTS_DIR, format_table, median_time, save_figure, step_loop, write_markdown
+from _results import RESULTS_DIR, ResultFiles, format_table
+from _timing import median_time, step_loop
 
 import centroid_gym as cg
 
@@ -128,9 +129,8 @@ def main() -> None:
         "(ABBA order); the headline is the ratio of the least-disturbed (minimum) run of each side, "
         "the median of the paired ratios is shown beside it. The file timings are wall-clock medians."
     )
-    name = "recording_quick" if args.quick else "recording"
-    text = write_markdown(
-        RESULTS_DIR / f"{name}.md",
+    out = ResultFiles("recording", quick=args.quick)
+    text = out.write_markdown(
         [
             ("ExpertRecorder overhead on FrozenLake-v1 (fixed action sequence)", t_rec),
             ("collect from FrozenLake-v1 with an MCE expert", t_coll),
@@ -141,12 +141,7 @@ def main() -> None:
     )
     print(text)
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.8))
+    fig, (ax1, ax2) = out.subplots(1, 2, figsize=(10, 3.8))
     ax1.bar(["raw", "recorded"], [1e6 * raw / n_steps, 1e6 * rec / n_steps], color=["#888", "#3a7"])
     ax1.set_ylabel("CPU microseconds per step (min)")
     ax1.set_title(f"FrozenLake, {n_steps:,} steps: overhead {100 * overhead:+.1f}%")
@@ -160,7 +155,7 @@ def main() -> None:
     ax2.set_title(f"{T:,} transitions")
     ax2.legend()
     fig.tight_layout()
-    save_figure(fig, RESULTS_DIR / f"{name}.png")
+    out.save_figure(fig)
 
 
 if __name__ == "__main__":

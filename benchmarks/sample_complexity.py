@@ -42,8 +42,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _results import write_text
+
 import centroid_gym as cg
-from centroid_gym._io import atomic_open
 from centroid_gym.centroids import estimate_centroid, exact_centroid, sample_bound, visit_probability
 from centroid_gym.evaluation import policy_value
 from centroid_gym.experiments.sweep import add_sweep_arguments, run_sweep, sweep_options
@@ -234,8 +236,7 @@ def main(argv: list[str] | None = None) -> int:
         *("| " + " | ".join(map(str, r)) + " |" for r in rows),
         "",
     ]
-    with atomic_open(out / f"sample_complexity{sfx}.md", "w") as fh:
-        fh.write("\n".join(lines))
+    write_text(out / f"sample_complexity{sfx}.md", "\n".join(lines))
     print("\n".join(lines))
     print(f"{len(jobs)} jobs, {time.perf_counter() - t0:.1f} s in all ({args.backend})")
     return 0

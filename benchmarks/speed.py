@@ -28,6 +28,9 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _results import write_text
+
 import centroid_gym as cg
 from centroid_gym.centroids import estimate_centroid
 from centroid_gym.plotting import plot_curves
@@ -193,9 +196,7 @@ def main(argv: list[str] | None = None) -> int:
             "",
         ]
     )
-    tmp = out / "speed.md.tmp"
-    tmp.write_text(text)
-    tmp.replace(out / "speed.md")
+    write_text(out / "speed.md", text)
     print(text)
     return 0
 

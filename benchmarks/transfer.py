@@ -35,7 +35,9 @@ from typing import Any
 
 import numpy as np
 
-from centroid_gym._io import atomic_open
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _results import save_figure, write_json, write_text
+
 from centroid_gym.experiments import (
     SCENARIOS,
     SLIP_SCENARIOS,
@@ -424,8 +426,7 @@ def report(
     if failed:
         lines += ["", "## Failed jobs", "", *(f"- {line}" for line in failed)]
     lines += ["", "## Every row", "", table]
-    with atomic_open(out / f"transfer{sfx}.md", "w") as fh:
-        fh.write("\n".join(lines))
+    write_text(out / f"transfer{sfx}.md", "\n".join(lines))
     stripped = [
         {
             **r,
@@ -437,11 +438,10 @@ def report(
         else r
         for r in results
     ]
-    with atomic_open(out / f"transfer{sfx}.json", "w") as fh:
-        json.dump(stripped, fh, indent=1)
+    write_json(out / f"transfer{sfx}.json", stripped, indent=1)
     summary = summary_text(results, figures="", budget=budget)
-    with atomic_open(out / f"transfer_summary{sfx}.md", "w") as fh:
-        fh.write("# Transfer benchmark: where the centroid wins and loses\n\n" + summary)
+    title = "# Transfer benchmark: where the centroid wins and loses\n\n"
+    write_text(out / f"transfer_summary{sfx}.md", title + summary)
 
     # Scenario x method tables of the main scenarios, as heatmaps.
     for key, fname, label in (
@@ -543,8 +543,7 @@ def plot_table_heatmap(
     ax.set_yticks(range(len(groups)), groups, fontsize=8)
     ax.set_title(title, fontsize=9)
     fig.colorbar(im, ax=ax, fraction=0.03, pad=0.02)
-    with atomic_open(path, "wb") as fh:
-        fig.savefig(fh, format="png", dpi=110, bbox_inches="tight")
+    save_figure(fig, path, dpi=110)
 
 
 def replace_block(path: Path, block: str) -> bool:
@@ -556,8 +555,7 @@ def replace_block(path: Path, block: str) -> bool:
         return False
     head, rest = text.split(BEGIN, 1)
     _, tail = rest.split(END, 1)
-    with atomic_open(path, "w") as fh:
-        fh.write(head + BEGIN + "\n" + block + END + tail)
+    write_text(path, head + BEGIN + "\n" + block + END + tail)
     return True
 
 
@@ -591,16 +589,15 @@ def main(argv: list[str] | None = None) -> int:
         results, failed = run_jobs(jobs, out_jobs=args.out_jobs, **sweep_options(args))
         seconds = time.perf_counter() - t0
         if args.save_jobs:
-            with atomic_open(Path(args.save_jobs), "w") as fh:
-                json.dump({"results": results, "seconds": seconds, "failed": failed}, fh)
+            write_json(Path(args.save_jobs), {"results": results, "seconds": seconds, "failed": failed})
     table = report(results, names, quick=args.quick, failed=failed, out=out)
     times = summarize(apply_references(results))
-    with atomic_open(out / f"transfer_times{'_quick' if args.quick else ''}.md", "w") as fh:
-        fh.write(
-            f"# Transfer benchmark: wall times\n\n{seconds:.0f} s in all ({args.backend} backend) "
-            "on a shared 2-core machine; per method, mean ± standard error over seeds of its estimation and "
-            "planning time (s).\n\n" + markdown_table(times, metrics=("seconds",))
-        )
+    write_text(
+        out / f"transfer_times{'_quick' if args.quick else ''}.md",
+        f"# Transfer benchmark: wall times\n\n{seconds:.0f} s in all ({args.backend} backend) "
+        "on a shared 2-core machine; per method, mean ± standard error over seeds of its estimation and "
+        "planning time (s).\n\n" + markdown_table(times, metrics=("seconds",)),
+    )
     print(table)
     print(f"{seconds:.0f} s in all; {len(failed)} failed job(s)" + "".join(f"\n  {f}" for f in failed))
     if not args.quick and out.resolve() == RESULTS.resolve():

@@ -33,16 +33,16 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import os
 import sys
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-RESULTS = Path(__file__).resolve().parent / "results"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _results import RESULTS_DIR as RESULTS
+from _results import save_figure, write_text
 
 # -- the brute force: tiny planners in plain numpy ------------------------------------
 
@@ -511,18 +511,8 @@ def three_state_full_mdp() -> np.ndarray:
 # -- the full report ------------------------------------------------------------------
 
 
-def _write_whole(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.replace(tmp, path)
-
-
 def _save_png(fig, path: Path) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp.png")
-    os.close(fd)
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
-    os.replace(tmp, path)
+    save_figure(fig, path, dpi=110)
 
 
 def _library_centroid(P: np.ndarray, gamma: float, initial: np.ndarray, policy: np.ndarray, model: str):
@@ -988,7 +978,7 @@ def main(argv: list[str] | None = None) -> int:
     summary = ["## Summary", "", "| check | figure | max z |", "|---|---|---|"]
     summary += [f"| {a} | {b} | {c} |" for a, b, c in rows]
     text = "\n".join(lines[:8] + summary + [""] + lines[8:])
-    _write_whole(RESULTS / "verify_theory.md", text)
+    write_text(RESULTS / "verify_theory.md", text)
     width = max(len(r[0]) for r in rows)
     for a, b, c in rows:
         print(f"{a:<{width}}  {b:<45}  z = {c}")

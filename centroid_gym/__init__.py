@@ -46,7 +46,7 @@ _GROUPS: dict[str, dict[str, tuple[str, ...]]] = {
         "recording": ("collect", "sample_demonstrations"),
         "distributed": ("collect_counts", "collect_shards"),
         "counts": ("Counts",),
-        "states": ("state_mapper",),
+        "states": ("StateMap", "state_mapper"),
     },
     # Centroids (docs/api/centroids.md): closed forms, estimators and bounds, the feasible
     # set, and the learned centroid beyond tabular states.

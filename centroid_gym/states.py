@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import operator
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from gymnasium import spaces
@@ -22,15 +22,24 @@ from gymnasium import spaces
 from centroid_gym._checks import check_int, describe
 from centroid_gym.mdp import TabularMDP
 
-__all__ = ["StateFn", "state_mapper"]
+__all__ = ["StateFn", "StateMap", "state_mapper"]
 
 #: ``state_fn(env, obs) -> int``: the state index of an observation of ``env``.
 StateFn = Callable[[Any, Any], int]
 
 
+class StateMap(NamedTuple):
+    """What :func:`state_mapper` returns (it unpacks as ``to_state, S = state_mapper(env)``)."""
+
+    to_state: Callable[[Any], int]
+    """``to_state(obs) -> int`` in ``[0, n_states)``, checked."""
+    n_states: int
+    """The number of states ``S``."""
+
+
 def state_mapper(
     env: Any, state_fn: StateFn | None = None, *, n_states: int | None = None
-) -> tuple[Callable[[Any], int], int]:
+) -> StateMap:
     """A checked map from ``env``'s observations to state indices, and the number of states.
 
     Without ``state_fn`` the observation space must be ``gymnasium.spaces.Discrete``;
@@ -48,7 +57,8 @@ def state_mapper(
             ``state_fn`` is not given.
 
     Returns:
-        ``(to_state, S)`` where ``to_state(obs)`` returns an ``int`` in ``[0, S)``.
+        :class:`StateMap` ``(to_state, n_states)`` where ``to_state(obs)`` returns an ``int``
+        in ``[0, n_states)``.
         ``to_state`` raises ``ValueError`` naming ``state_fn`` (or the observation) when
         a state falls outside that range, and ``TypeError`` when it is not an integer.
 
@@ -69,7 +79,7 @@ def state_mapper(
         n, start = int(space.n), int(space.start)
         if n_states is not None and n_states != n:
             raise ValueError(f"n_states must equal the Discrete space's n = {n}, got {n_states}")
-        return _discrete_mapper(n, start), n
+        return StateMap(_discrete_mapper(n, start), n)
     if not callable(state_fn):
         raise TypeError(f"state_fn must be callable as state_fn(env, obs) -> int, got {describe(state_fn)}")
     if n_states is None:
@@ -80,7 +90,7 @@ def state_mapper(
                 "n_states is required with a state_fn when the environment has no tabular model "
                 f"(no tabular_model() method and no toy-text P table): {exc}"
             ) from exc
-    return _custom_mapper(env, state_fn, n_states), n_states
+    return StateMap(_custom_mapper(env, state_fn, n_states), n_states)
 
 
 class _DiscreteMapper:

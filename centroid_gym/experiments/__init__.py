@@ -27,6 +27,7 @@ _EXPORTS = {
         "SLIP_SWEEP",
         "EnvConfig",
         "Scenario",
+        "SourceModel",
         "get_scenario",
         "make_env",
         "source_model",

@@ -20,7 +20,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from types import MappingProxyType
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -40,6 +40,7 @@ __all__ = [
     "SLIP_SWEEP",
     "EnvConfig",
     "Scenario",
+    "SourceModel",
     "get_scenario",
     "make_env",
     "source_model",
@@ -392,7 +393,16 @@ def get_scenario(name: str) -> Scenario:
     return SCENARIOS[name]
 
 
-def source_model(scenario: Scenario) -> tuple[TabularModel, np.ndarray]:
+class SourceModel(NamedTuple):
+    """What :func:`source_model` returns (it unpacks as ``source, pi_E = source_model(sc)``)."""
+
+    model: TabularModel
+    """The model of ``M`` with its true reward."""
+    expert: np.ndarray
+    """``(S, A)`` the expert's policy there, from the scenario's model of behaviour."""
+
+
+def source_model(scenario: Scenario) -> SourceModel:
     """The model of ``M`` and the expert's policy there (deterministic in the scenario)."""
     from centroid_gym.behavior import expert_policy
     from centroid_gym.mdp import TabularMDP
@@ -401,7 +411,7 @@ def source_model(scenario: Scenario) -> tuple[TabularModel, np.ndarray]:
     source = TabularMDP.from_env(env, gamma=scenario.gamma)
     env.close()
     pi_E = expert_policy(source.mdp, source.reward, model=scenario.model, temperature=scenario.temperature)
-    return source, pi_E
+    return SourceModel(source, pi_E)
 
 
 def target_model(scenario: Scenario, gamma: float) -> TabularModel:

@@ -1,0 +1,140 @@
+"""Start-up time: ``import centroid_gym`` and the command line's ``--version`` and ``--help``.
+
+    .venv/bin/python benchmarks/bench_startup.py           # 15 runs of each command
+    .venv/bin/python benchmarks/bench_startup.py --quick   # 5 runs
+
+Each command runs in a fresh interpreter, the commands interleaved round by round so a
+change in the machine's load hits them all alike; the table gives the median wall time,
+the median CPU time (user + system, less moved by other work on a shared machine) and the
+heavy libraries each one loaded. The reference rows are the interpreter alone, Gymnasium
+alone (``import centroid_gym`` registers its ids with it, so it is the floor), and every
+public name loaded, which is what ``import centroid_gym`` cost when the package imported
+its modules eagerly. Targets: ``--version`` under 0.3 s and ``--help`` under 0.5 s.
+
+Writes benchmarks/results/startup.md (or startup_quick.md) and the PNG beside it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _results import ResultFiles, format_table
+from _timing import run_child
+
+BIN = Path(sys.executable).parent
+#: Libraries whose import is what start-up time is made of.
+HEAVY = ("numpy", "gymnasium", "scipy", "matplotlib", "torch", "stable_baselines3", "minigrid", "pygame",
+         "tqdm", "centroid_envs")
+_PROBE = "import sys; print(','.join(m for m in {heavy} if m in sys.modules), file=sys.stderr)"
+_CLI = (
+    "import contextlib, io, sys\n"
+    "from centroid_gym.cli import main\n"
+    "with contextlib.redirect_stdout(io.StringIO()):\n"
+    "    try:\n"
+    "        main({argv!r})\n"
+    "    except SystemExit:\n"
+    "        pass\n"
+)
+_EAGER = "import centroid_gym as cg, centroid_envs; [getattr(cg, n) for n in cg.__all__]"
+#: label -> (command timed, Python code that does the same and reports the libraries loaded).
+COMMANDS = {
+    "python -c pass (the interpreter)": ([sys.executable, "-c", "pass"], ""),
+    "import gymnasium (the floor)": ([sys.executable, "-c", "import gymnasium"], "import gymnasium"),
+    "import centroid_gym": ([sys.executable, "-c", "import centroid_gym"], "import centroid_gym"),
+    "centroid-gym --version": ([str(BIN / "centroid-gym"), "--version"], _CLI.format(argv=["--version"])),
+    "centroid-gym --help": ([str(BIN / "centroid-gym"), "--help"], _CLI.format(argv=["--help"])),
+    "centroid-gym transfer --help": ([str(BIN / "centroid-gym"), "transfer", "--help"],
+                                     _CLI.format(argv=["transfer", "--help"])),
+    "every public name loaded (the old eager import)": ([sys.executable, "-c", _EAGER], _EAGER),
+}
+TARGETS = {"centroid-gym --version": 0.3, "centroid-gym --help": 0.5}
+
+
+def measure(runs: int) -> dict[str, dict[str, object]]:
+    """Per command: the wall and CPU times of ``runs`` runs (interleaved) and what it loaded."""
+    times: dict[str, list[tuple[float, float]]] = {label: [] for label in COMMANDS}
+    for argv, _ in COMMANDS.values():  # one untimed run each: the file cache is warm
+        run_child(argv, timeout=120)
+    for _ in range(runs):
+        for label, (argv, _) in COMMANDS.items():
+            run = run_child(argv, timeout=120)
+            if run.returncode != 0:
+                raise RuntimeError(f"{label} failed: {run.stderr.strip()}")
+            times[label].append((run.seconds, run.cpu_seconds))
+    out = {}
+    for label, (_, code) in COMMANDS.items():
+        probe = run_child([sys.executable, "-c", code + "\n" + _PROBE.format(heavy=HEAVY)], timeout=120)
+        walls = [w for w, _ in times[label]]
+        cpus = [c for _, c in times[label]]
+        out[label] = {
+            "wall": statistics.median(walls),
+            "wall_se": statistics.stdev(walls) / len(walls) ** 0.5 if len(walls) > 1 else 0.0,
+            "cpu": statistics.median(cpus),
+            "loaded": probe.stderr.strip().splitlines()[-1] if probe.stderr.strip() else "",
+        }
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true", help="5 runs of each command instead of 15")
+    args = parser.parse_args()
+    runs = 5 if args.quick else 15
+    res = measure(runs)
+    eager = res["every public name loaded (the old eager import)"]
+    rows = []
+    for label, r in res.items():
+        target = TARGETS.get(label)
+        met = "-" if target is None else ("yes" if r["wall"] < target else "no") + f" (< {target:g} s)"
+        rows.append([label, f"{r['wall']:.3f} ± {r['wall_se']:.3f}", f"{r['cpu']:.3f}",
+                     f"{r['cpu'] / eager['cpu']:.2f}", met, r["loaded"] or "none"])
+    table = format_table(["command", "wall s (median ± s.e.)", "CPU s (median)", "CPU vs eager",
+                          "target met (wall)", "heavy libraries loaded"], rows)
+    floor = res["import gymnasium (the floor)"]
+    version, helps = res["centroid-gym --version"], res["centroid-gym --help"]
+    prose = (
+        f"{runs} runs of each command in fresh interpreters, interleaved. `centroid-gym --version` took "
+        f"{version['wall']:.3f} s wall ({version['cpu']:.3f} s CPU) and `--help` {helps['wall']:.3f} s "
+        f"({helps['cpu']:.3f} s CPU), against {eager['wall']:.3f} s ({eager['cpu']:.3f} s CPU) for loading "
+        f"every public name as the eager package did: {eager['cpu'] / version['cpu']:.1f}x less CPU for "
+        f"`--version`. Importing Gymnasium alone, the floor (the package registers its ids with it), "
+        f"takes {floor['cpu']:.3f} s CPU. The CPU column is the steadier one on a shared machine: the "
+        "wall times include waiting for a core while other work runs."
+    )
+    notes = (
+        "Measured on a shared 2-core machine while other work ran (the load average was well above the "
+        "number of cores): wall times are inflated and noisy, so the ratios of CPU times, taken in one "
+        "interleaved run, are the figures to compare. The heavy libraries are read from `sys.modules` "
+        "after the same command ran in-process."
+    )
+    out = ResultFiles("startup", quick=args.quick)
+    text = out.write_markdown([("Start-up time of the package and the command line", table),
+                               ("Reading", prose), ("How it was measured", notes)],
+                              title="Start-up time")
+    print(text)
+
+    fig, ax = out.subplots(figsize=(9, 3.8))
+    labels = list(res)
+    ys = range(len(labels))
+    ax.barh(list(ys), [res[k]["wall"] for k in labels], xerr=[res[k]["wall_se"] for k in labels],
+            color="#9bc", label="wall (median ± s.e.)")
+    ax.scatter([res[k]["cpu"] for k in labels], list(ys), color="black", marker="|", s=300, zorder=3,
+               label="CPU (median)")
+    for k, target in TARGETS.items():
+        y = labels.index(k)
+        ax.plot([target, target], [y - 0.4, y + 0.4], color="red", lw=2)
+    ax.plot([], [], color="red", lw=2, label="target")
+    ax.set_yticks(list(ys), labels, fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlabel("seconds")
+    ax.set_title("Start-up: fresh interpreter per run (shared machine: compare CPU)")
+    ax.legend(fontsize=8, loc="lower right")
+    out.save_figure(fig)
+
+
+if __name__ == "__main__":
+    main()
