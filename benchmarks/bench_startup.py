@@ -6,10 +6,10 @@
 Each command runs in a fresh interpreter, the commands interleaved round by round so a
 change in the machine's load hits them all alike; the table gives the median wall time,
 the median CPU time (user + system, less moved by other work on a shared machine) and the
-heavy libraries each one loaded. The reference rows are the interpreter alone, Gymnasium
-alone (``import centroid_gym`` registers its ids with it, so it is the floor), and every
-public name loaded, which is what ``import centroid_gym`` cost when the package imported
-its modules eagerly. Targets: ``--version`` under 0.3 s and ``--help`` under 0.5 s.
+heavy libraries each one loaded. The reference rows are the interpreter alone, numpy and
+Gymnasium alone (what any command that builds an environment pays), and every public name
+loaded, which is what ``import centroid_gym`` cost when the package imported its modules
+eagerly. Targets: ``--version`` under 0.3 s and ``--help`` under 0.5 s.
 
 Writes benchmarks/results/startup.md (or startup_quick.md) and the PNG beside it.
 """
@@ -43,7 +43,8 @@ _EAGER = "import centroid_gym as cg, centroid_envs; [getattr(cg, n) for n in cg.
 #: label -> (command timed, Python code that does the same and reports the libraries loaded).
 COMMANDS = {
     "python -c pass (the interpreter)": ([sys.executable, "-c", "pass"], ""),
-    "import gymnasium (the floor)": ([sys.executable, "-c", "import gymnasium"], "import gymnasium"),
+    "import numpy": ([sys.executable, "-c", "import numpy"], "import numpy"),
+    "import gymnasium": ([sys.executable, "-c", "import gymnasium"], "import gymnasium"),
     "import centroid_gym": ([sys.executable, "-c", "import centroid_gym"], "import centroid_gym"),
     "centroid-gym --version": ([str(BIN / "centroid-gym"), "--version"], _CLI.format(argv=["--version"])),
     "centroid-gym --help": ([str(BIN / "centroid-gym"), "--help"], _CLI.format(argv=["--help"])),
@@ -94,16 +95,18 @@ def main() -> None:
                      f"{r['cpu'] / eager['cpu']:.2f}", met, r["loaded"] or "none"])
     table = format_table(["command", "wall s (median ± s.e.)", "CPU s (median)", "CPU vs eager",
                           "target met (wall)", "heavy libraries loaded"], rows)
-    floor = res["import gymnasium (the floor)"]
+    numpy, gymnasium = res["import numpy"], res["import gymnasium"]
     version, helps = res["centroid-gym --version"], res["centroid-gym --help"]
     prose = (
         f"{runs} runs of each command in fresh interpreters, interleaved. `centroid-gym --version` took "
         f"{version['wall']:.3f} s wall ({version['cpu']:.3f} s CPU) and `--help` {helps['wall']:.3f} s "
         f"({helps['cpu']:.3f} s CPU), against {eager['wall']:.3f} s ({eager['cpu']:.3f} s CPU) for loading "
         f"every public name as the eager package did: {eager['cpu'] / version['cpu']:.1f}x less CPU for "
-        f"`--version`. Importing Gymnasium alone, the floor (the package registers its ids with it), "
-        f"takes {floor['cpu']:.3f} s CPU. The CPU column is the steadier one on a shared machine: the "
-        "wall times include waiting for a core while other work runs."
+        f"`--version`. For scale, importing numpy alone takes {numpy['cpu']:.3f} s CPU and Gymnasium "
+        f"{gymnasium['cpu']:.3f} s: `import centroid_gym` loads neither (it registers its ids when "
+        "Gymnasium is first imported), and the command line loads numpy only. The CPU column is the "
+        "steadier one on a shared machine: the wall times include waiting for a core while other work "
+        "runs."
     )
     notes = (
         "Measured on a shared 2-core machine while other work ran (the load average was well above the "

@@ -11,11 +11,11 @@ import importlib
 import importlib.util
 from typing import Any
 
-from centroid_gym.registration import register_envs
+from centroid_gym.registration import register_when_imported
 
 # Every public name and the module that defines it, in the groups of the API reference
 # (docs/api/). A module is imported when one of its names is first used, so
-# ``import centroid_gym`` loads neither scipy, torch, MiniGrid nor pygame.
+# ``import centroid_gym`` loads neither Gymnasium nor scipy, torch, MiniGrid or pygame.
 _GROUPS: dict[str, dict[str, tuple[str, ...]]] = {
     # Model and planning (docs/api/model.md): the MDP without reward, its estimate from
     # data, the planners and the occupancy-measure LP.
@@ -121,5 +121,5 @@ def __dir__() -> list[str]:
 
 # The ``centroid_gym/`` ids (string entry points into the environment suite, which is
 # imported by the first gym.make of one of them): ``import centroid_gym`` alone makes
-# ``gym.make("centroid_gym/GridWorld-v0")`` work.
-register_envs()
+# ``gym.make("centroid_gym/GridWorld-v0")`` work, registered as soon as Gymnasium is loaded.
+register_when_imported()

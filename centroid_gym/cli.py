@@ -754,10 +754,15 @@ _REFUSED = (CLIError, ValueError, TypeError, LookupError, FileNotFoundError, IsA
             NotADirectoryError, PermissionError, FileExistsError)
 
 
+def _gymnasium_errors() -> tuple[type[BaseException], ...]:
+    """Gymnasium's error class when a command loaded Gymnasium (else it raised none):
+    ``--version`` and ``--help`` never import it."""
+    errors = sys.modules.get("gymnasium.error")
+    return () if errors is None else (errors.Error,)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``centroid-gym`` console script; returns the exit status."""
-    import gymnasium as gym
-
     args = _parser().parse_args(argv)
     handler = _log_to_stderr(args.quiet)
 
@@ -769,7 +774,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         return int(args.func(args))
-    except (*_REFUSED, gym.error.Error) as exc:
+    except (*_REFUSED, *_gymnasium_errors()) as exc:
         return fail(exc, 2)
     except MemoryError as exc:
         return fail(exc, 1, "out of memory" + (": " if str(exc) else ""))

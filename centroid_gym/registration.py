@@ -6,13 +6,18 @@ suite: Gymnasium imports the module on the first ``gym.make`` of the id. The sui
 (``centroid_envs``) depends on this library, never the reverse; it re-exports this
 table and registers the same ids (once: :func:`register_envs` skips the ids already
 registered, so importing both warns about nothing).
+
+``import centroid_gym`` calls :func:`register_when_imported`: the ids are registered at
+once when Gymnasium is loaded already, else right after its first import, so importing
+the package (and ``centroid-gym --version``) does not pay for Gymnasium.
 """
 
 from __future__ import annotations
 
+import sys
 from typing import Any
 
-__all__ = ["CLASSIC_ENV_IDS", "ENV_IDS", "FROZEN_LAKE_SHIFTED_MAP", "register_envs"]
+__all__ = ["CLASSIC_ENV_IDS", "ENV_IDS", "FROZEN_LAKE_SHIFTED_MAP", "register_envs", "register_when_imported"]
 
 #: The 4x4 lake of the map-shift target: the holes of the standard map at (1, 3) and
 #: (2, 3) move to (2, 1) and (1, 2); start, goal and the hole at (3, 0) stay.
@@ -79,3 +84,40 @@ def register_envs() -> None:
     for env_id, (entry_point, kwargs, max_steps) in (_SPECS | _CLASSIC_SPECS).items():
         if env_id not in gym.registry:
             gym.register(env_id, entry_point=entry_point, kwargs=kwargs, max_episode_steps=max_steps)
+
+
+class _AfterGymnasium:
+    """A one-use finder at the front of ``sys.meta_path``: it finds ``gymnasium`` with the
+    other finders and has its loader call :func:`register_envs` once the package is
+    loaded (the loader itself is kept, so the module is the same as without it)."""
+
+    def find_spec(self, fullname: str, path: Any = None, target: Any = None) -> Any:
+        if fullname != "gymnasium":
+            return None
+        if self in sys.meta_path:
+            sys.meta_path.remove(self)
+        from importlib.util import find_spec
+
+        spec = find_spec(fullname)
+        loader = getattr(spec, "loader", None)
+        if loader is None or not hasattr(loader, "exec_module"):
+            return spec
+        run = loader.exec_module
+
+        def exec_module(module: Any) -> None:
+            try:
+                run(module)
+            finally:
+                del loader.exec_module  # the loader's own method again
+            register_envs()
+
+        loader.exec_module = exec_module
+        return spec
+
+
+def register_when_imported() -> None:
+    """Register the ids now if Gymnasium is loaded, else right after it is first imported."""
+    if "gymnasium" in sys.modules:
+        register_envs()
+    elif not any(isinstance(f, _AfterGymnasium) for f in sys.meta_path):
+        sys.meta_path.insert(0, _AfterGymnasium())

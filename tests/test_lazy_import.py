@@ -1,6 +1,7 @@
-"""``import centroid_gym`` is cheap: it loads no heavy library until a name needs it, still
-registers the ``centroid_gym/`` ids, and the command line's ``--version`` and ``--help``
-load none either. Each check runs in a fresh interpreter (this one has loaded everything)."""
+"""``import centroid_gym`` is cheap: it loads no heavy library until a name needs it (not
+even Gymnasium), still registers the ``centroid_gym/`` ids for ``gym.make``, and the
+command line's ``--version`` and ``--help`` load none of the heavy libraries either. Each
+check runs in a fresh interpreter (this one has loaded everything)."""
 
 from __future__ import annotations
 
@@ -25,14 +26,22 @@ _LOADED = f"json.dumps(sorted({{m.split('.')[0] for m in sys.modules}} & set({HE
 def test_import_centroid_gym_loads_no_heavy_library_and_registers_the_ids():
     loaded = _run(f"import json, sys, warnings\nimport centroid_gym\nprint({_LOADED})")
     assert loaded == []  # neither pygame nor MiniGrid, nor scipy, torch or matplotlib
-    # The ids are there, and the first name used loads its module only.
-    out = _run(
-        "import json, sys\nimport centroid_gym as cg, gymnasium as gym\n"
-        "ids = [i for i in gym.registry if i.startswith('centroid_gym/')]\n"
-        "cg.Demonstrations\n"
-        "print(json.dumps([len(ids), *(f'centroid_gym.{m}' in sys.modules for m in ('data', 'agents'))]))"
-    )
-    assert out == [16, True, False]
+    code = "import sys\nprint('gymnasium' in sys.modules, 'numpy' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", "import centroid_gym\n" + code], capture_output=True,
+                         text=True, timeout=120, check=True)
+    assert out.stdout.split() == ["False", "False"]  # not even Gymnasium or numpy
+    # The ids are there whichever of the two is imported first, and the first name used
+    # loads its module only.
+    pair = ("centroid_gym as cg", "gymnasium as gym")
+    for first, second in (pair, pair[::-1]):
+        out = _run(
+            f"import json, sys\nimport {first}\nimport {second}\n"
+            "ids = [i for i in gym.registry if i.startswith('centroid_gym/')]\n"
+            "env = gym.make('centroid_gym/FrozenLake-source-v0')\n"
+            "cg.Demonstrations\n"
+            "print(json.dumps([len(ids), *(f'centroid_gym.{m}' in sys.modules for m in ('data', 'agents'))]))"
+        )
+        assert out == [16, True, False]
 
 
 def test_the_ids_make_their_environments_and_importing_the_suite_too_registers_nothing_twice():
