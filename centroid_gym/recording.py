@@ -68,7 +68,9 @@ def collect(
         policy: see above.
         n_episodes: the number of episodes ``N``, >= 1.
         horizon: optional maximum number of steps per episode (the paper's ``H``):
-            episodes still running after ``H`` steps are truncated.
+            episodes still running after ``H`` steps are truncated. Required when
+            ``env`` has no time limit of its own (no ``TimeLimit``): an episode could
+            otherwise never end.
         seed: the seed of the whole collection.
         progress: a progress bar over episodes (``None``: on a terminal only, off in
             pipes and when ``CI`` is set).
