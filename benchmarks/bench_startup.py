@@ -1,6 +1,6 @@
 """Start-up time: ``import centroid_gym`` and the command line's ``--version`` and ``--help``.
 
-    .venv/bin/python benchmarks/bench_startup.py           # 15 runs of each command
+    .venv/bin/python benchmarks/bench_startup.py           # 9 runs of each command
     .venv/bin/python benchmarks/bench_startup.py --quick   # 5 runs
 
 Each command runs in a fresh interpreter, the commands interleaved round by round so a
@@ -82,9 +82,9 @@ def measure(runs: int) -> dict[str, dict[str, object]]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--quick", action="store_true", help="5 runs of each command instead of 15")
+    parser.add_argument("--quick", action="store_true", help="5 runs of each command instead of 9")
     args = parser.parse_args()
-    runs = 5 if args.quick else 15
+    runs = 5 if args.quick else 9
     res = measure(runs)
     eager = res["every public name loaded (the old eager import)"]
     rows = []

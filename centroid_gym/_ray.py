@@ -43,7 +43,10 @@ def _connect(address: str | None, workers: int | None) -> Any:
         if address is None:  # a fresh local instance, never someone else's
             ray.init(address="local", num_cpus=workers, include_dashboard=False, log_to_driver=True)
         else:
-            ray.init(address=address, log_to_driver=True)
+            try:
+                ray.init(address=address, log_to_driver=True)
+            except ConnectionError as exc:  # no cluster there: a bad address, as a malformed one is
+                raise ValueError(f"address={address!r} reaches no Ray cluster: {exc}") from exc
     return ray
 
 

@@ -235,6 +235,37 @@ def _name(obj: Any) -> str:
     return f"{module}.{qual}" if module else qual
 
 
+def has_time_limit(env: gym.Env) -> bool:
+    """Whether every episode of ``env`` ends within a bounded number of steps: a
+    ``TimeLimit`` wrapper, a spec with ``max_episode_steps``, or MiniGrid's own
+    ``max_steps`` (it truncates inside ``step``)."""
+    spec = getattr(env, "spec", None)
+    if spec is not None and getattr(spec, "max_episode_steps", None) is not None:
+        return True
+    e: Any = env
+    while isinstance(e, gym.Wrapper):
+        if isinstance(e, gym.wrappers.TimeLimit):
+            return True
+        e = e.env
+    return isinstance(getattr(getattr(env, "unwrapped", None), "max_steps", None), int | np.integer)
+
+
+def check_horizon(env: gym.Env, horizon: int | None) -> int | None:
+    """``horizon`` checked (an int >= 1), or ``None`` if ``env`` has a time limit of its
+    own; an environment without one and no horizon could run one episode forever."""
+    if horizon is not None:
+        return check_int(horizon, name="horizon", minimum=1)
+    if not has_time_limit(env):
+        spec = getattr(env, "spec", None)
+        name = repr(spec.id) if spec is not None else type(env.unwrapped).__name__
+        raise ValueError(
+            f"horizon must be given for an environment without a time limit, got horizon=None for "
+            f"{name} (no TimeLimit wrapper or max_episode_steps): an episode might never end, and the "
+            "recording would grow without bound"
+        )
+    return None
+
+
 def record_episodes(
     env: gym.Env,
     policy: Any,
@@ -252,8 +283,7 @@ def record_episodes(
     :func:`~centroid_gym.collect` without its ``workers``/``backend``/``address`` options
     (see it for every argument and the result)."""
     n_episodes = check_int(n_episodes, name="n_episodes", minimum=1)
-    if horizon is not None:
-        horizon = check_int(horizon, name="horizon", minimum=1)
+    horizon = check_horizon(env, horizon)
     seed = check_int(seed, name="seed", minimum=0)
     if metadata is not None:
         if not isinstance(metadata, dict):

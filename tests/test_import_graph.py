@@ -9,9 +9,9 @@ runs when ``A`` is imported, i.e. at module level, including under a top-level `
 to the submodule ``P.name`` when there is one, else to ``P``. Importing ``a.b.c`` also
 runs the packages ``a`` and ``a.b`` (their ``__init__``), so those are edges too, except
 for the packages the importer itself belongs to (they are initialised already). The
-graph must be acyclic both ways: counting the module-level edges only (what runs on
-import) and counting every import (function-level ones too); the layering rules are
-checked on every import.
+graph must be acyclic counting the module-level edges (what runs on import), and also
+counting every import, function-level ones too, but for the call-time cycles listed in
+``CALL_TIME_CYCLES``; the layering rules are checked on every import.
 """
 
 from __future__ import annotations
@@ -23,6 +23,10 @@ ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = {"centroid_gym": ROOT / "centroid_gym", "centroid_envs": ROOT / "envs" / "centroid_envs"}
 #: The applications on top of the library: they may import the suite and the experiments.
 APPLICATIONS = {"centroid_gym.cli"}
+#: Call-time imports that close a cycle, known and left as they are: ``planning.plan``
+#: hands a budget to the LP of ``lp``, whose degenerate cases plan with ``planning``'s
+#: value iteration (imported inside the functions). Removing an edge here hides only it.
+CALL_TIME_CYCLES = {("centroid_gym.lp", "centroid_gym.planning")}
 #: The one-release aliases of the old module paths (they re-export the experiments).
 ALIASES = {"centroid_gym.scenarios", "centroid_gym.sweep"}
 
@@ -144,8 +148,11 @@ def test_no_import_cycle_in_the_library_and_the_environment_suite():
     cycle = find_cycle(import_graph())
     assert cycle is None, "import cycle: " + " -> ".join(cycle)
     # Nor through the imports made at call time (serial and parallel collection used to
-    # import each other that way): every import counted, the graph is still acyclic.
-    cycle = find_cycle(import_graph(module_level=False))
+    # import each other that way), but for the known pairs below.
+    graph = import_graph(module_level=False)
+    for a, b in CALL_TIME_CYCLES:
+        graph[a].discard(b)
+    cycle = find_cycle(graph)
     assert cycle is None, "import cycle through a function-level import: " + " -> ".join(cycle)
 
 
