@@ -120,22 +120,28 @@ def main() -> None:
                               title="Start-up time")
     print(text)
 
-    fig, ax = out.subplots(figsize=(9, 3.8))
     labels = list(res)
-    ys = range(len(labels))
-    ax.barh(list(ys), [res[k]["wall"] for k in labels], xerr=[res[k]["wall_se"] for k in labels],
-            color="#9bc", label="wall (median ± s.e.)")
-    ax.scatter([res[k]["cpu"] for k in labels], list(ys), color="black", marker="|", s=300, zorder=3,
-               label="CPU (median)")
-    for k, target in TARGETS.items():
+    ys = list(range(len(labels)))
+    fig, (ax_cpu, ax_wall) = out.subplots(1, 2, figsize=(11, 4), sharey=True)
+    ax_cpu.barh(ys, [res[k]["cpu"] for k in labels], color="#3a7")
+    for k, target in TARGETS.items():  # the targets are wall times on a quiet machine
         y = labels.index(k)
-        ax.plot([target, target], [y - 0.4, y + 0.4], color="red", lw=2)
-    ax.plot([], [], color="red", lw=2, label="target")
-    ax.set_yticks(list(ys), labels, fontsize=8)
-    ax.invert_yaxis()
-    ax.set_xlabel("seconds")
-    ax.set_title("Start-up: fresh interpreter per run (shared machine: compare CPU)")
-    ax.legend(fontsize=8, loc="lower right")
+        ax_cpu.plot([target, target], [y - 0.45, y + 0.45], color="red", lw=2)
+    for y, k in zip(ys, labels, strict=True):
+        ax_cpu.annotate(f"{res[k]['cpu']:.2f} s", (res[k]["cpu"], y), xytext=(3, -3),
+                        textcoords="offset points", fontsize=7)
+    ax_cpu.plot([], [], color="red", lw=2, label="target (--version 0.3 s, --help 0.5 s)")
+    ax_cpu.set_yticks(ys, labels, fontsize=8)
+    ax_cpu.invert_yaxis()
+    ax_cpu.set_xlabel("CPU seconds, median (user + system)")
+    ax_cpu.set_title("CPU time: the steady measure", fontsize=10)
+    ax_cpu.legend(fontsize=7, loc="lower right")
+    ax_wall.barh(ys, [res[k]["wall"] for k in labels], xerr=[res[k]["wall_se"] for k in labels],
+                 color="#9bc")
+    ax_wall.set_xlabel("wall seconds, median ± s.e.")
+    ax_wall.set_title("Wall time on the shared machine (includes waiting for a core)", fontsize=10)
+    fig.suptitle(f"Start-up in a fresh interpreter, {runs} runs each", fontsize=11)
+    fig.tight_layout()
     out.save_figure(fig)
 
 
