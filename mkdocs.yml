@@ -75,6 +75,7 @@ nav:
       - Contributing: contributing.md
   - Results:
       - Transfer benchmark: transfer.md
+      - Your own transfer benchmark: own-benchmark.md
       - Benchmarks: benchmarks.md
       - Trust: trust.md
   - API reference:
