@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import os
 import re
 import subprocess
@@ -30,13 +31,16 @@ import time
 import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from centroid_gym._io import atomic_open, check_writable
 from centroid_gym._progress import show_progress
-from centroid_gym.behavior import MODELS
+
+if TYPE_CHECKING:
+    import numpy as np
+
+# numpy, Gymnasium and the library's modules are imported inside the commands that use
+# them: ``--version`` loads none of them, ``--help`` only what the choices need.
 
 __all__ = ["main"]
 
@@ -92,7 +96,7 @@ def _float_in(lo: float, hi: float, *, lo_open: bool, hi_open: bool) -> Callable
             raise argparse.ArgumentTypeError(f"must be a number in {form}, got {text!r}") from None
         below = value <= lo if lo_open else value < lo
         above = value >= hi if hi_open else value > hi
-        if np.isnan(value) or below or above:
+        if math.isnan(value) or below or above:
             raise argparse.ArgumentTypeError(f"must be a number in {form}, got {text!r}")
         return value
 
@@ -104,8 +108,8 @@ _positive_int = _int_at_least(1)
 _state = _int_at_least(0)
 _gamma = _float_in(0.0, 1.0, lo_open=False, hi_open=True)
 _probability = _float_in(0.0, 1.0, lo_open=True, hi_open=False)
-_positive = _float_in(0.0, np.inf, lo_open=True, hi_open=True)
-_non_negative = _float_in(0.0, np.inf, lo_open=False, hi_open=True)
+_positive = _float_in(0.0, math.inf, lo_open=True, hi_open=True)
+_non_negative = _float_in(0.0, math.inf, lo_open=False, hi_open=True)
 
 
 # -- helpers -----------------------------------------------------------------------------
@@ -201,7 +205,9 @@ def _refuse(args: argparse.Namespace, names: Sequence[str], mode: str, why: str 
 
 # -- collect -----------------------------------------------------------------------------
 def _expert(spec: str, model: Any, temperature: float) -> np.ndarray:
-    from centroid_gym.behavior import expert_policy
+    import numpy as np
+
+    from centroid_gym.behavior import MODELS, expert_policy
 
     S, A = model.mdp.n_states, model.mdp.n_actions
     if spec in MODELS:
@@ -458,6 +464,8 @@ def _train(args: argparse.Namespace, env: Any, mdp: Any, centroid: Any, cost: An
 
 
 def _transfer_file(args: argparse.Namespace) -> int:
+    import numpy as np
+
     import centroid_gym as cg
 
     _refuse(args, _SCENARIO_ONLY, "--centroid/--demos", " (options of the scenario runs)")
@@ -688,6 +696,7 @@ def _env_options(p: argparse.ArgumentParser, *, what: str) -> None:
 
 def _parser() -> argparse.ArgumentParser:
     from centroid_gym import __version__
+    from centroid_gym.behavior import MODELS
     from centroid_gym.experiments import METHODS, SCENARIOS
 
     parser = argparse.ArgumentParser(
@@ -849,6 +858,12 @@ def _gymnasium_errors() -> tuple[type[BaseException], ...]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``centroid-gym`` console script; returns the exit status."""
+    if list(sys.argv[1:] if argv is None else argv) == ["--version"]:
+        # Answered before the parser is built (its choices import numpy), as argparse would.
+        from centroid_gym import __version__
+
+        print(f"centroid-gym {__version__}")
+        raise SystemExit(0)
     args = _parser().parse_args(argv)
     handler = _log_to_stderr(args.quiet)
 

@@ -68,7 +68,9 @@ def test_version_and_help_load_no_heavy_library(argv):
         f"        main({argv!r})\n"
         "    except SystemExit as exc:\n"
         "        assert exc.code == 0, exc.code\n"
-        f"print(json.dumps([{_LOADED}, len(text.getvalue())]))"
+        f"print(json.dumps([{_LOADED}, 'numpy' in sys.modules, len(text.getvalue())]))"
     )
-    loaded, printed = _run(code)
-    assert json.loads(loaded) == [] and printed > 10
+    heavy, numpy, printed = _run(code)
+    assert json.loads(heavy) == [] and printed > 10
+    # --version is answered before the parser is built: not even numpy.
+    assert numpy is (argv != ["--version"])
