@@ -90,11 +90,13 @@ def main() -> None:
     rows = []
     for label, r in res.items():
         target = TARGETS.get(label)
-        met = "-" if target is None else ("yes" if r["wall"] < target else "no") + f" (< {target:g} s)"
+        met = ["-", "-"] if target is None else [
+            ("yes" if r[k] < target else "no") + f" (< {target:g} s)" for k in ("cpu", "wall")
+        ]
         rows.append([label, f"{r['wall']:.3f} ± {r['wall_se']:.3f}", f"{r['cpu']:.3f}",
-                     f"{r['cpu'] / eager['cpu']:.2f}", met, r["loaded"] or "none"])
+                     f"{r['cpu'] / eager['cpu']:.2f}", *met, r["loaded"] or "none"])
     table = format_table(["command", "wall s (median ± s.e.)", "CPU s (median)", "CPU vs eager",
-                          "target met (wall)", "heavy libraries loaded"], rows)
+                          "target met (CPU)", "target met (wall)", "heavy libraries loaded"], rows)
     numpy, gymnasium = res["import numpy"], res["import gymnasium"]
     version, helps = res["centroid-gym --version"], res["centroid-gym --help"]
     prose = (
@@ -103,10 +105,12 @@ def main() -> None:
         f"({helps['cpu']:.3f} s CPU), against {eager['wall']:.3f} s ({eager['cpu']:.3f} s CPU) for loading "
         f"every public name as the eager package did: {eager['cpu'] / version['cpu']:.1f}x less CPU for "
         f"`--version`. For scale, importing numpy alone takes {numpy['cpu']:.3f} s CPU and Gymnasium "
-        f"{gymnasium['cpu']:.3f} s: `import centroid_gym` loads neither (it registers its ids when "
-        "Gymnasium is first imported), and the command line loads numpy only. The CPU column is the "
+        f"{gymnasium['cpu']:.3f} s: `import centroid_gym` loads "
+        f"{res['import centroid_gym']['loaded'] or 'neither'} (it registers its ids when Gymnasium is "
+        f"first imported), `--version` loads {version['loaded'] or 'none of the heavy libraries'} and "
+        f"`--help` {helps['loaded'] or 'none'} (for the choices of its options). The CPU column is the "
         "steadier one on a shared machine: the wall times include waiting for a core while other work "
-        "runs."
+        "runs, which is why the targets (wall times on a quiet machine) are also checked against it."
     )
     notes = (
         "Measured on a shared 2-core machine while other work ran (the load average was well above the "
@@ -128,14 +132,15 @@ def main() -> None:
         y = labels.index(k)
         ax_cpu.plot([target, target], [y - 0.45, y + 0.45], color="red", lw=2)
     for y, k in zip(ys, labels, strict=True):
-        ax_cpu.annotate(f"{res[k]['cpu']:.2f} s", (res[k]["cpu"], y), xytext=(3, -3),
+        ax_cpu.annotate(f"{res[k]['cpu']:.2f} s", (max(res[k]["cpu"], TARGETS.get(k, 0)), y), xytext=(4, -3),
                         textcoords="offset points", fontsize=7)
     ax_cpu.plot([], [], color="red", lw=2, label="target (--version 0.3 s, --help 0.5 s)")
     ax_cpu.set_yticks(ys, labels, fontsize=8)
     ax_cpu.invert_yaxis()
     ax_cpu.set_xlabel("CPU seconds, median (user + system)")
     ax_cpu.set_title("CPU time: the steady measure", fontsize=10)
-    ax_cpu.legend(fontsize=7, loc="lower right")
+    ax_cpu.set_xlim(0, 1.2 * max(r["cpu"] for r in res.values()))
+    ax_cpu.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16))
     ax_wall.barh(ys, [res[k]["wall"] for k in labels], xerr=[res[k]["wall_se"] for k in labels],
                  color="#9bc")
     ax_wall.set_xlabel("wall seconds, median ± s.e.")
