@@ -80,6 +80,7 @@ nav:
       - Command line: cli.md
       - Distributed sweeps: distributed.md
       - Reliability: reliability.md
+      - Architecture: architecture.md
       - Contributing: contributing.md
   - Results:
       - Transfer benchmark: transfer.md
@@ -91,7 +92,7 @@ nav:
       - Demonstrations: api/data.md
       - Centroids: api/centroids.md
       - Wrappers and agents: api/agents.md
-      - Evaluation and plotting: api/evaluation.md
+      - Evaluation: api/evaluation.md
       - Experiments: api/experiments.md
       - Baselines: api/baselines.md
       - Environments: api/envs.md

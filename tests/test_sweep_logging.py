@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import logging
 
-import centroid_gym.experiments.sweep as sweep
+import centroid_gym._ray as sweep
 
 
 class FakeRay:

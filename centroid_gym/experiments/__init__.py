@@ -24,11 +24,14 @@ from typing import Any
 #: Public name -> the module of this package that defines it.
 _EXPORTS = {
     "scenarios": (
+        "DYNAMICS_SHIFT",
+        "MINIGRID_WRAPPER",
         "SCENARIOS",
         "SLIP_SCENARIOS",
         "SLIP_SWEEP",
         "EnvConfig",
         "Scenario",
+        "SourceModel",
         "dataset_expert",
         "expert_demonstrations",
         "expert_support",

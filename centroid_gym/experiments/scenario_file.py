@@ -53,11 +53,18 @@ from dataclasses import fields as dataclass_fields
 from pathlib import Path
 from typing import Any
 
+from centroid_gym._grid import CLIFFWALKING_DIRECTIONS, FROZENLAKE_DIRECTIONS, GRID_DIRECTIONS
 from centroid_gym._io import atomic_open
 from centroid_gym.behavior import MODELS
 from centroid_gym.experiments.methods import METHODS
-from centroid_gym.experiments.scenarios import MINARI_PREFIX, EnvConfig, Scenario, load_expert_dataset
-from centroid_gym.plotting import CLIFFWALKING_DIRECTIONS, FROZENLAKE_DIRECTIONS, GRID_DIRECTIONS
+from centroid_gym.experiments.scenarios import (
+    DYNAMICS_SHIFT,
+    MINARI_PREFIX,
+    MINIGRID_WRAPPER,
+    EnvConfig,
+    Scenario,
+    load_expert_dataset,
+)
 
 __all__ = [
     "DIRECTION_PRESETS",
@@ -485,9 +492,10 @@ def check_scenario_envs(scenario: Scenario, *, origin: str = "<scenario>") -> No
 def _env_sizes(c: _Checker, config: EnvConfig, field: str) -> tuple[int, int]:
     import warnings
 
-    import centroid_envs  # noqa: F401  (registers the centroid_gym/ ids)
     import gymnasium as gym
+    import minigrid  # noqa: F401  (registers the MiniGrid ids; the centroid_gym/ ones are the library's)
     from gymnasium import spaces
+    from gymnasium.envs.registration import load_env_creator
 
     try:
         gym.spec(config.id)
@@ -513,18 +521,14 @@ def _env_sizes(c: _Checker, config: EnvConfig, field: str) -> tuple[int, int]:
             )
             raise c.fail(f"{field}.minigrid", why)
         if config.minigrid:
-            from centroid_envs import MiniGridTabular
-
             try:
-                env = MiniGridTabular(env, seed=config.layout_seed)
+                env = load_env_creator(MINIGRID_WRAPPER)(env, seed=config.layout_seed)
             except ValueError as exc:
                 raise c.fail(f"{field}.layout_seed", str(exc).replace("pass seed= to", "set layout_seed in")
                              ) from None
         if config.shift is not None:
-            from centroid_envs import DynamicsShift
-
             try:
-                env = DynamicsShift(env, **dict(config.shift))
+                env = load_env_creator(DYNAMICS_SHIFT)(env, **dict(config.shift))
             except (TypeError, ValueError) as exc:
                 text = str(exc).strip().splitlines()
                 raise c.fail(f"{field}.shift", text[0] if text else type(exc).__name__) from None

@@ -24,24 +24,29 @@ import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from types import MappingProxyType
-from typing import Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
-import gymnasium as gym
 import numpy as np
 
 from centroid_gym._checks import check_choice, check_int, check_positive, describe
-from centroid_gym.baselines._empirical import empirical_policy
-from centroid_gym.behavior import MODELS, expert_policy
-from centroid_gym.data import Demonstrations
-from centroid_gym.mdp import TabularMDP, TabularModel
-from centroid_gym.plotting import CLIFFWALKING_DIRECTIONS, FROZENLAKE_DIRECTIONS, GRID_DIRECTIONS
+from centroid_gym._grid import CLIFFWALKING_DIRECTIONS, FROZENLAKE_DIRECTIONS, GRID_DIRECTIONS
+from centroid_gym.behavior import MODELS
+
+if TYPE_CHECKING:  # the models are made on demand: listing the scenarios imports no scipy
+    import gymnasium as gym
+
+    from centroid_gym.data import Demonstrations
+    from centroid_gym.mdp import TabularMDP, TabularModel
 
 __all__ = [
+    "DYNAMICS_SHIFT",
+    "MINIGRID_WRAPPER",
     "SCENARIOS",
     "SLIP_SCENARIOS",
     "SLIP_SWEEP",
     "EnvConfig",
     "Scenario",
+    "SourceModel",
     "dataset_expert",
     "expert_demonstrations",
     "expert_support",
@@ -90,19 +95,26 @@ def _frozen(value: Any) -> Any:
     return value
 
 
+#: The wrapper that makes a MiniGrid environment tabular, as an entry point into the
+#: environment suite: loaded by name (as Gymnasium loads the ids of
+#: :mod:`centroid_gym.registration`), so the library imports nothing of the suite.
+MINIGRID_WRAPPER = "centroid_envs.minigrid_tabular:MiniGridTabular"
+#: The wrapper of ``EnvConfig.shift`` (a dynamics shift), loaded by name the same way.
+DYNAMICS_SHIFT = "centroid_envs.wrappers:DynamicsShift"
+
+
 def make_env(config: EnvConfig) -> gym.Env:
-    """The environment ``config`` describes (registering the suite first)."""
-    import centroid_envs  # noqa: F401  (registers the centroid_gym/ ids)
+    """The environment ``config`` describes."""
+    import gymnasium as gym
+    from gymnasium.envs.registration import load_env_creator
 
+    # Loading the wrapper imports MiniGrid, which registers its ids: before gym.make.
+    wrapper = load_env_creator(MINIGRID_WRAPPER) if config.minigrid else None
     env = gym.make(config.id, **dict(config.kwargs))
-    if config.minigrid:
-        from centroid_envs import MiniGridTabular
-
-        env = MiniGridTabular(env, seed=config.layout_seed)
+    if wrapper is not None:
+        env = wrapper(env, seed=config.layout_seed)
     if config.shift is not None:
-        from centroid_envs import DynamicsShift
-
-        env = DynamicsShift(env, **dict(config.shift))
+        env = load_env_creator(DYNAMICS_SHIFT)(env, **dict(config.shift))
     return env
 
 
@@ -436,17 +448,29 @@ def get_scenario(name: str) -> Scenario:
     return SCENARIOS[name]
 
 
-def source_model(scenario: Scenario) -> tuple[TabularModel, np.ndarray]:
+class SourceModel(NamedTuple):
+    """What :func:`source_model` returns (it unpacks as ``source, pi_E = source_model(sc)``)."""
+
+    model: TabularModel
+    """The model of ``M`` with its true reward."""
+    expert: np.ndarray
+    """``(S, A)`` the expert's policy there, from the scenario's model of behaviour."""
+
+
+def source_model(scenario: Scenario) -> SourceModel:
     """The model of ``M`` and the expert's policy there (deterministic in the scenario):
     planned for the source's reward, or the empirical policy of the expert dataset
     (:func:`dataset_expert`)."""
+    from centroid_gym.behavior import expert_policy
+    from centroid_gym.mdp import TabularMDP
+
     env = make_env(scenario.source)
     source = TabularMDP.from_env(env, gamma=scenario.gamma)
     env.close()
     if scenario.expert_dataset is not None:
-        return source, dataset_expert(scenario, source.mdp)[0]
+        return SourceModel(source, dataset_expert(scenario, source.mdp)[0])
     pi_E = expert_policy(source.mdp, source.reward, model=scenario.model, temperature=scenario.temperature)
-    return source, pi_E
+    return SourceModel(source, pi_E)
 
 
 # -- an expert from a dataset --------------------------------------------------------------
@@ -459,6 +483,8 @@ DATASET_PI_MIN = 1e-6
 def load_expert_dataset(ref: str) -> Demonstrations:
     """The :class:`~centroid_gym.Demonstrations` of an ``expert_dataset`` reference: a file
     of :meth:`~centroid_gym.Demonstrations.save`, or ``"minari:ID"`` (a local Minari dataset)."""
+    from centroid_gym.data import Demonstrations
+
     if ref.startswith(MINARI_PREFIX):
         return Demonstrations.from_minari(ref[len(MINARI_PREFIX) :])
     return Demonstrations.load(ref)
@@ -487,6 +513,8 @@ def dataset_expert(scenario: Scenario, mdp: TabularMDP) -> tuple[np.ndarray, np.
     whole dataset ``(S, A)`` (uniform on unvisited states; for MCE and BIRL clipped below at
     :data:`DATASET_PI_MIN` and renormalised, since their feasible sets need ``log pi``) and
     the states it visits ``(S,)``, the support of the prior's feasible set."""
+    from centroid_gym.baselines._empirical import empirical_policy
+
     data = expert_demonstrations(scenario)
     if (data.n_states, data.n_actions) != (mdp.n_states, mdp.n_actions):
         raise ValueError(
@@ -509,6 +537,8 @@ def expert_support(scenario: Scenario, mdp: TabularMDP) -> np.ndarray | None:
 def target_model(scenario: Scenario, gamma: float) -> TabularModel:
     """The model of ``M'`` at discount ``gamma``: the target environment, mixed with the
     source's dynamics by ``target_mix`` and started at ``target_start`` when they are set."""
+    from centroid_gym.mdp import TabularMDP, TabularModel
+
     env = make_env(scenario.target)
     model = TabularMDP.from_env(env, gamma=gamma)
     env.close()
