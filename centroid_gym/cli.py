@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import os
 import re
 import subprocess
@@ -30,13 +31,16 @@ import time
 import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
-from centroid_gym._io import atomic_open
+from centroid_gym._io import atomic_open, check_writable
 from centroid_gym._progress import show_progress
-from centroid_gym.behavior import MODELS
+
+if TYPE_CHECKING:
+    import numpy as np
+
+# numpy, Gymnasium and the library's modules are imported inside the commands that use
+# them: ``--version`` loads none of them, ``--help`` only what the choices need.
 
 __all__ = ["main"]
 
@@ -57,6 +61,8 @@ BENCHMARKS = (
 )
 #: The benchmarks on the sweep runner: the ones that take ``--backend/--address/--workers``.
 SWEEP_BENCHMARKS = ("transfer", "sample-complexity", "sb3-transfer", "bench-distributed")
+#: The benchmarks that keep one record per finished job (``--out-jobs DIR``): a rerun resumes.
+RESUMABLE_BENCHMARKS = ("transfer", "sample-complexity", "sb3-transfer")
 
 
 class CLIError(Exception):
@@ -92,7 +98,7 @@ def _float_in(lo: float, hi: float, *, lo_open: bool, hi_open: bool) -> Callable
             raise argparse.ArgumentTypeError(f"must be a number in {form}, got {text!r}") from None
         below = value <= lo if lo_open else value < lo
         above = value >= hi if hi_open else value > hi
-        if np.isnan(value) or below or above:
+        if math.isnan(value) or below or above:
             raise argparse.ArgumentTypeError(f"must be a number in {form}, got {text!r}")
         return value
 
@@ -104,8 +110,8 @@ _positive_int = _int_at_least(1)
 _state = _int_at_least(0)
 _gamma = _float_in(0.0, 1.0, lo_open=False, hi_open=True)
 _probability = _float_in(0.0, 1.0, lo_open=True, hi_open=False)
-_positive = _float_in(0.0, np.inf, lo_open=True, hi_open=True)
-_non_negative = _float_in(0.0, np.inf, lo_open=False, hi_open=True)
+_positive = _float_in(0.0, math.inf, lo_open=True, hi_open=True)
+_non_negative = _float_in(0.0, math.inf, lo_open=False, hi_open=True)
 
 
 # -- helpers -----------------------------------------------------------------------------
@@ -167,7 +173,17 @@ def _tabular(env: Any, env_id: str, gamma: float) -> Any:
     try:
         return cg.TabularMDP.from_env(env, gamma=gamma)
     except TypeError as exc:
-        raise CLIError(f"{env_id!r} has no tabular model: {exc}") from None
+        from gymnasium import spaces
+
+        hint = ""
+        if isinstance(env.observation_space, spaces.Box):  # CartPole, MountainCar, Acrobot
+            hint = (
+                "; its observations are continuous (Box): discretise them with "
+                "centroid_envs.DiscretizeObservation (and cg.estimate_model for a model), or learn the "
+                "expert's policy with cg.LearnedCentroid, in Python (the 'Beyond tabular' guide, "
+                "docs/classic_control.md)"
+            )
+        raise CLIError(f"{env_id!r} has no tabular model: {str(exc).rstrip('.')}{hint}") from None
 
 
 def _progress(total: int, desc: str, progress: bool | None) -> Any:
@@ -182,6 +198,16 @@ def _write_text(path: str | os.PathLike[str], text: str) -> None:
     logger.info("wrote %s", path)
 
 
+def _check_out(path: str | None, option: str) -> None:
+    """Refuse an output path that the final write would refuse, before any work is done."""
+    if path is None:
+        return
+    try:
+        check_writable(path)
+    except (OSError, ValueError) as exc:
+        raise CLIError(f"{option}: {exc}") from None
+
+
 def _refuse(args: argparse.Namespace, names: Sequence[str], mode: str, why: str = "") -> None:
     """Refuse options that ``mode`` would ignore (those not at their defaults)."""
     given = [f"--{k.replace('_', '-')}" for k in names if getattr(args, k) != _TRANSFER_DEFAULTS.get(k)]
@@ -191,7 +217,9 @@ def _refuse(args: argparse.Namespace, names: Sequence[str], mode: str, why: str 
 
 # -- collect -----------------------------------------------------------------------------
 def _expert(spec: str, model: Any, temperature: float) -> np.ndarray:
-    from centroid_gym.behavior import expert_policy
+    import numpy as np
+
+    from centroid_gym.behavior import MODELS, expert_policy
 
     S, A = model.mdp.n_states, model.mdp.n_actions
     if spec in MODELS:
@@ -216,6 +244,7 @@ def _expert(spec: str, model: Any, temperature: float) -> np.ndarray:
 def _collect(args: argparse.Namespace) -> int:
     from centroid_gym.recording import collect
 
+    _check_out(args.out, "--out")
     kwargs = _json_kwargs(args.env_kwargs, "--env-kwargs")
     env = _make(args.env_id, kwargs, args.minigrid, args.layout_seed)
     model = _tabular(env, args.env_id, args.gamma)
@@ -253,6 +282,7 @@ def _estimate(args: argparse.Namespace) -> int:
     from centroid_gym.centroids import estimate_centroid
     from centroid_gym.data import Demonstrations
 
+    _check_out(args.out, "--out")
     demos = Demonstrations.load(args.file)
     c = estimate_centroid(demos, model=args.model, pi_min=args.pi_min, first_visit=args.first_visit)
     c.save(args.out)
@@ -376,6 +406,8 @@ def _run_seeds(
 
 
 def _transfer(args: argparse.Namespace) -> int:
+    _check_out(args.out, "--out")
+    _check_out(args.save_policy, "--save-policy")
     if args.centroid or args.demos:
         return _transfer_file(args)
     from centroid_gym.experiments.report import markdown_table, summarize
@@ -408,6 +440,24 @@ def _load_centroid(args: argparse.Namespace) -> tuple[Any, str]:
     return c, f"{args.demos}" + (f" ({source})" if source else "")
 
 
+def _compare_source(source: dict, env: Any, label: str) -> None:
+    """Warn when the target is not the environment the centroid was estimated in: its
+    rewards are read by state index, which only means the same states in the same layout."""
+    from centroid_gym.centroids import source_of
+    from centroid_gym.recording import env_metadata
+
+    target = source_of(env_metadata(env))
+    if not source or not target or source == target:
+        return
+    def show(s: dict) -> str:
+        return f"{s['env_id']} {json.dumps(s.get('env_kwargs', {}), sort_keys=True)}"
+    logger.warning(
+        "warning: the centroid of %s was estimated on %s and is used on %s: its rewards are read by "
+        "state index, so this is a transfer only if the indices mean the same states in both",
+        label, show(source), show(target),
+    )
+
+
 def _train(args: argparse.Namespace, env: Any, mdp: Any, centroid: Any, cost: Any) -> np.ndarray:
     """The agent's ``(S, A)`` policy on the centroid reward in the target ``mdp``/``env``."""
     import centroid_gym as cg
@@ -426,6 +476,8 @@ def _train(args: argparse.Namespace, env: Any, mdp: Any, centroid: Any, cost: An
 
 
 def _transfer_file(args: argparse.Namespace) -> int:
+    import numpy as np
+
     import centroid_gym as cg
 
     _refuse(args, _SCENARIO_ONLY, "--centroid/--demos", " (options of the scenario runs)")
@@ -444,6 +496,7 @@ def _transfer_file(args: argparse.Namespace) -> int:
     model = _tabular(env, args.target, gammas[0])
     S, A = model.mdp.n_states, model.mdp.n_actions
     _same_spaces((centroid.n_states, centroid.n_actions), (S, A), f"the centroid of {label}", args.target)
+    _compare_source(centroid.source, env, label)
     if args.target_start is not None and args.target_start >= S:
         raise CLIError(f"--target-start must be a state in [0, {S}), got {args.target_start}")
     cost = model.cost if args.budget is not None else None
@@ -486,6 +539,7 @@ def _transfer_file(args: argparse.Namespace) -> int:
 def _plot(args: argparse.Namespace) -> int:
     from centroid_gym.experiments import get_scenario, plot_run, run_scenario
 
+    _check_out(args.out, "--out")
     sc = get_scenario(args.scenario)  # argparse offers only the scenarios with a grid
     wanted = [f"centroid-{sc.model}" if m == "centroid" else m for m in args.methods]
     run = run_scenario(sc, seed=args.seed, methods=sorted(set(wanted)), n_feasible=2)
@@ -519,26 +573,76 @@ def _writable_folder(folder: Path) -> None:
         raise CLIError(f"--out {str(folder)!r} is not a writable folder: {exc.strerror or exc}") from None
 
 
+def _own_scenarios(args: argparse.Namespace, folder: Path) -> list[str]:
+    """The options of ``bench transfer`` for scenarios of the user's own (files, a choice of
+    built-in names, seeds), checked here so that a bad file is refused before anything runs."""
+    from centroid_gym.experiments.scenario_file import load_scenario
+
+    given = [f"--{k.replace('_', '-')}" for k in ("scenario_file", "scenario", "seeds") if getattr(args, k)]
+    if given and args.name != "transfer":
+        raise CLIError(f"{' and '.join(given)} is for the transfer benchmark, got {args.name!r}")
+    names = set()
+    for path in args.scenario_file:
+        sc = load_scenario(path)  # a ScenarioFileError: one line naming the file and the field
+        if sc.name in names or sc.name in (args.scenario or ()):
+            raise CLIError(f"--scenario-file {path}: the scenario name {sc.name!r} is used twice")
+        names.add(sc.name)
+    if args.scenario_file:
+        results = (folder / "results").resolve()
+        if args.out is None:
+            raise CLIError("--scenario-file needs --out DIR, a results folder of your own")
+        out = Path(args.out).resolve()
+        if out == results or out.is_relative_to(results):
+            raise CLIError(f"--out {args.out!r} is inside the committed results folder {results}: the "
+                           "scenarios of files write to a folder of your own")
+    cmd = [arg for path in args.scenario_file for arg in ("--scenario-file", str(Path(path).resolve()))]
+    if args.scenario:
+        cmd += ["--scenarios", *args.scenario]
+    if args.seeds:
+        cmd += ["--seeds", str(args.seeds)]
+    return cmd
+
+
 def _bench(args: argparse.Namespace) -> int:
+    if args.print_scenario:
+        from centroid_gym.experiments.scenario_file import scenario_to_toml
+        from centroid_gym.experiments.scenarios import get_scenario
+
+        others = [f"--{k.replace('_', '-')}" for k in ("quick", "out", "scenario_file", "scenario", "seeds",
+                                                      "backend", "address", "workers") if getattr(args, k)]
+        if args.name != "transfer" or others:
+            raise CLIError("--print-scenario NAME prints a scenario file and runs nothing: use it alone, "
+                           "with `bench transfer`")
+        sys.stdout.write(scenario_to_toml(get_scenario(args.print_scenario)))
+        return 0
     given = [f"--{flag}" for flag in ("backend", "address", "workers") if getattr(args, flag) is not None]
     if given and args.name not in SWEEP_BENCHMARKS:  # the script would refuse them after starting
         raise CLIError(
             f"{' and '.join(given)} is for the benchmarks on the sweep runner "
             f"({', '.join(SWEEP_BENCHMARKS)}), got {args.name!r}"
         )
+    if args.out_jobs is not None and args.name not in RESUMABLE_BENCHMARKS:
+        raise CLIError(
+            "--out-jobs is for the benchmarks that keep per-job records "
+            f"({', '.join(RESUMABLE_BENCHMARKS)}), "
+            f"got {args.name!r}"
+        )
     folder = _benchmarks_dir()
     script = folder / f"{args.name.replace('-', '_')}.py"
     if not script.is_file():
         raise CLIError(f"benchmark script {script} is missing from the source tree")
+    own = _own_scenarios(args, folder)
     # A quick run never writes over the committed full results.
     out = Path(args.out) if args.out else folder / "results" / ("quick" if args.quick else "")
     out = out.resolve()
     _writable_folder(out)
-    cmd = [sys.executable, str(script), *(["--quick"] if args.quick else []), "--out", str(out)]
+    cmd = [sys.executable, str(script), *(["--quick"] if args.quick else []), "--out", str(out), *own]
     # Passed on only when given: the scripts on the sweep runner accept them.
     for flag in ("backend", "address", "workers"):
         if (value := getattr(args, flag)) is not None:
             cmd += [f"--{flag}", str(value)]
+    if args.out_jobs is not None:
+        cmd += ["--out-jobs", str(Path(args.out_jobs).resolve())]
     env = dict(os.environ)
     if not show_progress(args.progress):
         env["TQDM_DISABLE"] = "1"  # the scripts' own tqdm bars follow the same rule
@@ -575,6 +679,14 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 # -- the parser --------------------------------------------------------------------------
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser with errors in one line, naming the command and its ``--help``
+    (argparse prints the usage, then the error, and exits with status 2)."""
+
+    def error(self, message: str) -> Any:  # argparse's signature says NoReturn
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
 class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
     """Defaults in the help of every option that has one (not ``None``/``False``), and
     examples kept as written."""
@@ -588,7 +700,8 @@ class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescription
 _CHAIN = """examples (the chain on files):
   centroid-gym collect centroid_gym/GridWorld-v0 --episodes 50 --out demos.npz
   centroid-gym estimate demos.npz --model opt --out centroid.npz
-  centroid-gym transfer --centroid centroid.npz --target centroid_gym/GridWorld-reversed-v0
+  centroid-gym transfer --centroid centroid.npz --target centroid_gym/GridWorld-v0 \\
+      --target-kwargs '{"start": [0, 5], "slip": 0.2}' --target-gamma 0.95
 """
 
 
@@ -612,16 +725,17 @@ def _env_options(p: argparse.ArgumentParser, *, what: str) -> None:
 
 def _parser() -> argparse.ArgumentParser:
     from centroid_gym import __version__
+    from centroid_gym.behavior import MODELS
     from centroid_gym.experiments import METHODS, SCENARIOS
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="centroid-gym",
         description="Reward centroids for inverse RL and transfer in tabular Gymnasium environments.",
         epilog=_CHAIN,
         formatter_class=_Formatter,
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
     common = [_common()]
 
     def command(name: str, help: str, description: str) -> argparse.ArgumentParser:
@@ -730,6 +844,19 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--address", default=None,
                    help="Ray cluster: 'auto' or ray://HOST:PORT (default: start a local Ray)")
     p.add_argument("--workers", type=_positive_int, default=None, help="jobs running at a time")
+    p.add_argument("--scenario-file", action="append", default=[], metavar="FILE",
+                   help="transfer: run the scenario of this file (TOML; repeatable, needs --out)")
+    p.add_argument("--scenario", action="append", choices=list(SCENARIOS), default=None, metavar="NAME",
+                   help="transfer: run this built-in scenario (repeatable; default: all of them, or none "
+                        "with --scenario-file)")
+    p.add_argument("--seeds", type=_int_at_least(2), default=None,
+                   help="transfer: number of seeds (default 5, with --quick 2)")
+    p.add_argument("--print-scenario", choices=list(SCENARIOS), default=None, metavar="NAME",
+                   help="transfer: print the built-in scenario NAME as a scenario file, to start one of "
+                        "your own from, and run nothing")
+    p.add_argument("--out-jobs", metavar="DIR", default=None,
+                   help="keep one record per finished job here; rerun with the same DIR to resume a killed "
+                        f"run ({', '.join(RESUMABLE_BENCHMARKS)})")
     p.set_defaults(func=_bench)
 
     p = command("demo", "the built-in scenario 1 end to end (under a minute)",
@@ -754,11 +881,26 @@ _REFUSED = (CLIError, ValueError, TypeError, LookupError, FileNotFoundError, IsA
             NotADirectoryError, PermissionError, FileExistsError)
 
 
+def _gymnasium_errors() -> tuple[type[BaseException], ...]:
+    """Gymnasium's error class when a command loaded Gymnasium (else it raised none):
+    ``--version`` and ``--help`` never import it."""
+    errors = sys.modules.get("gymnasium.error")
+    return () if errors is None else (errors.Error,)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``centroid-gym`` console script; returns the exit status."""
-    import gymnasium as gym
+    if list(sys.argv[1:] if argv is None else argv) == ["--version"]:
+        # Answered before the parser is built (its choices import numpy), as argparse would.
+        from centroid_gym import __version__
 
-    args = _parser().parse_args(argv)
+        print(f"centroid-gym {__version__}")
+        raise SystemExit(0)
+    parser = _parser()
+    args, unknown = parser.parse_known_args(argv)
+    if unknown:  # an option the command does not take: refused by that command's parser
+        sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        sub.choices[args.command].error(f"unrecognized arguments: {' '.join(unknown)}")
     handler = _log_to_stderr(args.quiet)
 
     def fail(exc: BaseException, status: int, prefix: str = "") -> int:
@@ -769,7 +911,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         return int(args.func(args))
-    except (*_REFUSED, gym.error.Error) as exc:
+    except (*_REFUSED, *_gymnasium_errors()) as exc:
         return fail(exc, 2)
     except MemoryError as exc:
         return fail(exc, 1, "out of memory" + (": " if str(exc) else ""))

@@ -50,7 +50,8 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent.parent
 sys.path.insert(0, str(HERE.parent))
 sys.path.insert(0, str(HERE))
-from _timing import CACHE_DIR, RESULTS_DIR, format_table, save_figure, write_markdown, write_text  # noqa: E402
+from _results import RESULTS_DIR, format_table, save_figure, write_markdown, write_text  # noqa: E402
+from _timing import CACHE_DIR  # noqa: E402
 from exchange import export_problem, score_policy, score_reward  # noqa: E402
 
 from centroid_gym import baselines  # noqa: E402
