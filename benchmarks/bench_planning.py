@@ -52,6 +52,7 @@ import os
 import platform
 import subprocess
 import sys
+import time
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -628,6 +629,11 @@ TEMPERATURE = 0.1
 #: The issue's targets at gamma = 0.99 on the 300x300 slip grid: speed-up over the plain loop.
 SCALE_TARGETS = {"hard": 5.0, "soft": 3.0}
 SCALE_VALUE_RTOL = 1e-6
+#: The 1000x1000 grid's discount (at 0.99 its references alone would take hours here).
+BIG_GAMMA = 0.9
+#: Seconds the plain loop and the previous value iteration get per problem and backup
+#: (then they stop, and their times are lower bounds); ``--budget`` changes it.
+REFERENCE_BUDGET_S = 90.0
 
 
 def slip_grid(side: int, gamma: float) -> tuple[Any, np.ndarray]:
@@ -659,16 +665,22 @@ def slip_grid(side: int, gamma: float) -> tuple[Any, np.ndarray]:
     return cg.TabularMDP(P, np.eye(1, S, 0).ravel(), gamma, terminal=terminal), reward
 
 
-def plain_loop(mdp: Any, r: np.ndarray, tol: float, lam: float | None) -> tuple[np.ndarray, int]:
+def plain_loop(
+    mdp: Any, r: np.ndarray, tol: float, lam: float | None, budget_s: float
+) -> tuple[np.ndarray, int, bool]:
     """The plain stacked-CSR loop: ``V <- max_a (r + gamma P V)`` (soft: log-sum-exp with
     ``.max``/``.sum`` over axis 1, terminal states pinned at 0), MacQueen's stopping rule
-    (soft with terminal states: the contraction bound), the midpoint returned."""
+    (soft with terminal states: the contraction bound), the midpoint returned. Stops
+    after ``budget_s`` seconds; returns ``(V, sweeps, converged)``."""
     P, S, A, g = mdp.P, mdp.n_states, mdp.n_actions, mdp.gamma
     r = np.where(mdp.terminal[:, None], 0.0, r)
     live = ~mdp.terminal
     pinned = lam is not None and not live.all()
     k, V = g / (1 - g), np.zeros(S)
-    for sweep in range(1, 10**6):
+    deadline = time.perf_counter() + budget_s
+    sweep = 0
+    while True:
+        sweep += 1
         Q = r + g * (P @ V).reshape(S, A)
         m = Q.max(axis=1)
         if lam is None:
@@ -681,13 +693,17 @@ def plain_loop(mdp: Any, r: np.ndarray, tol: float, lam: float | None) -> tuple[
         lo, hi = float(diff.min()), float(diff.max())
         bound = k * max(-lo, hi) if pinned else k * (hi - lo) / 2
         if bound <= tol * max(1.0, float(np.abs(V).max())):
-            return (V if pinned else V + k * (hi + lo) / 2), sweep
-    raise RuntimeError("the plain loop did not converge")
+            return (V if pinned else V + k * (hi + lo) / 2), sweep, True
+        if time.perf_counter() > deadline:
+            return V, sweep, False
 
 
-def before_loop(mdp: Any, r: np.ndarray, tol: float, lam: float | None) -> tuple[np.ndarray, int]:
+def before_loop(
+    mdp: Any, r: np.ndarray, tol: float, lam: float | None, budget_s: float
+) -> tuple[np.ndarray, int, bool]:
     """The value iteration of the previous release (column-wise maxima, the row sum as a
-    product with ones), kept here verbatim in substance for the comparison."""
+    product with ones), kept here verbatim in substance for the comparison; stops after
+    ``budget_s`` seconds. Returns ``(V, sweeps, converged)``."""
     S, A, g = mdp.n_states, mdp.n_actions, mdp.gamma
     r = np.where(mdp.terminal[:, None], 0.0, r)
     live = ~mdp.terminal
@@ -707,7 +723,10 @@ def before_loop(mdp: Any, r: np.ndarray, tol: float, lam: float | None) -> tuple
         return np.where(live, out, 0.0) if pinned else out
 
     k, V = g / (1 - g), np.zeros(S)
-    for sweep in range(1, 10**6):
+    deadline = time.perf_counter() + budget_s
+    sweep = 0
+    while True:
+        sweep += 1
         V_new = backup(r + g * mdp.expected_next(V))
         diff = V_new - V
         V = V_new
@@ -715,63 +734,84 @@ def before_loop(mdp: Any, r: np.ndarray, tol: float, lam: float | None) -> tuple
         scale = tol * max(1.0, float(np.abs(V).max()))
         if pinned:
             if k * max(-lo, hi) <= scale:
-                return V, sweep
+                return V, sweep, True
         elif k * (hi - lo) / 2 <= scale:
-            return V + k * (hi + lo) / 2, sweep
-    raise RuntimeError("value iteration did not converge")
+            return V + k * (hi + lo) / 2, sweep, True
+        if time.perf_counter() > deadline:
+            return V, sweep, False
 
 
-def new_planner(mdp: Any, r: np.ndarray, tol: float, lam: float | None, **kw: Any) -> np.ndarray:
-    """``value_iteration`` or ``soft_value_iteration`` with ``kw``: its values."""
+def new_planner(
+    mdp: Any, r: np.ndarray, tol: float, lam: float | None, *, max_iter: int = 10**6, **kw: Any
+) -> tuple[np.ndarray, int, bool]:
+    """``value_iteration`` or ``soft_value_iteration`` with ``kw``: ``(V, sweeps,
+    converged)``. The sweeps (of ``P`` or of a policy's matrix, both precisions) are
+    read from the planning loop as it runs: one timed run, no rerun."""
+    import warnings
+
     import centroid_gym as cg
-
-    if lam is None:
-        return cg.value_iteration(mdp, r, tol=tol, **kw)[0]
-    return cg.soft_value_iteration(mdp, r, temperature=lam, tol=tol, **kw)[0]
-
-
-def count_sweeps(mdp: Any, r: np.ndarray, tol: float, lam: float | None, method: str, dtype: Any) -> int:
-    """Sweeps (of ``P`` or of a policy's matrix) the planner's loop takes (untimed rerun)."""
     from centroid_gym import planning
 
-    r = np.where(mdp.terminal[:, None], 0.0, r)
-    dt = np.dtype(dtype)
-    V, total = np.zeros(mdp.n_states), 0
-    left = 10**6
-    if dt == np.float32:
-        V, total, _, _ = planning._sweeps(
-            mdp, r, lam=lam, tol=tol, max_iter=left, method=method, V=V, dtype=dt, give_up_on_stall=True
-        )
-        V = V.astype(np.float64)
-    _, used, _, _ = planning._sweeps(
-        mdp, r, lam=lam, tol=tol, max_iter=left, method=method, V=V, dtype=np.dtype(np.float64)
-    )
-    return total + used
+    inner, seen = planning._sweeps, []
+
+    def counted(*args: Any, **kwargs: Any) -> Any:
+        out = inner(*args, **kwargs)
+        seen.append(out)
+        return out
+
+    planning._sweeps = counted
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", cg.ConvergenceWarning)
+            if lam is None:
+                V = cg.value_iteration(mdp, r, tol=tol, max_iter=max_iter, **kw)[0]
+            else:
+                V = cg.soft_value_iteration(mdp, r, temperature=lam, tol=tol, max_iter=max_iter, **kw)[0]
+    finally:
+        planning._sweeps = inner
+    return V, sum(out[1] for out in seen), bool(seen[-1][2])
 
 
-def scale_problems(quick: bool, target_only: bool = False) -> list[tuple[str, float, Any]]:
-    """``(name, gamma, builder)`` of the problems, small in the quick run; with
-    ``target_only`` the 300x300 grid at gamma 0.99 alone."""
+def scale_problems(quick: bool, target_only: bool = False) -> list[tuple[str, float, bool, Any]]:
+    """``(name, gamma, every planner?, builder)`` of the problems, small in the quick run,
+    the target first, the slowest last; with ``target_only`` the 300x300 grid at gamma 0.99 alone. On the
+    1000x1000 grid (gamma 0.9) only the references, "auto" and float32 run."""
     side, big, n_random = (60, 150, 10_000) if quick else (300, 1000, 100_000)
-    if target_only:
-        return [(f"{side}x{side} slip grid", 0.99, lambda: slip_grid(side, 0.99))]
-    problems: list[tuple[str, float, Any]] = [
-        (f"{side}x{side} slip grid", g, (lambda g=g: slip_grid(side, g))) for g in (0.9, 0.99, 0.999)
+    grid = [
+        (f"{side}x{side} slip grid", g, True, (lambda g=g: slip_grid(side, g))) for g in (0.99, 0.9, 0.999)
     ]
-    problems.append((f"{big}x{big} slip grid", 0.99, lambda: slip_grid(big, 0.99)))
+    if target_only:
+        return grid[:1]
 
     def rand() -> tuple[Any, np.ndarray]:
         arrays = random_sparse_mdp(n_random, seed=SEED)
         return build_mdp(arrays).with_gamma(0.99), arrays["reward"]
 
-    problems.append((f"random MDP, S = {n_random:,}", 0.99, rand))
-    return problems
+    return [
+        *grid[:2],
+        (f"random MDP, S = {n_random:,}", 0.99, True, rand),
+        grid[2],
+        (f"{big}x{big} slip grid", BIG_GAMMA, False, lambda: slip_grid(big, BIG_GAMMA)),
+    ]
+
+
+def _capped_seconds(t: float, converged: bool, sweeps: int) -> str:
+    """``1.23 s``, or ``> 30.12 s, not converged after 812 sweeps`` for a run stopped at its budget."""
+    return fmt_seconds(t) if converged else f"> {fmt_seconds(t)}, not converged after {sweeps} sweeps"
+
+
+def _ratio(t_ref: float, ref_converged: bool, t: float) -> str:
+    """``t_ref / t``, a lower bound (``≥ 4.1``) when the reference was stopped at its budget."""
+    return f"{t_ref / t:.2f}" if ref_converged else f"≥ {t_ref / t:.1f}"
 
 
 def at_scale(
-    quick: bool, *, repeats: int, target_only: bool = False
-) -> tuple[list[str], list[list[Any]], list[tuple[str, str, str, float]]]:
-    """Every problem, hard and soft, each planner: sweeps, time, speed-ups, value error."""
+    quick: bool, *, repeats: int, budget_s: float, target_only: bool = False, on_problem: Any = None
+) -> tuple[list[str], list[list[Any]], list[tuple[str, str, str, float, bool]]]:
+    """Every problem, hard and soft, each planner: sweeps, time, speed-ups, value error.
+    The plain loop and the previous value iteration stop at ``budget_s`` seconds
+    (``method="vi"``, the same algorithm, runs only where the previous one converged);
+    ``on_problem(headers, rows, plot, done, total)`` is called after each problem."""
     from centroid_gym.planning import float32_min_tol
 
     headers = [
@@ -789,41 +829,55 @@ def at_scale(
         "target",
     ]
     rows, plot = [], []
-    target_problem = "300x300 slip grid"
-    for name, gamma, build in scale_problems(quick, target_only):
+    target_problem = f"{60 if quick else 300}x{60 if quick else 300} slip grid"
+    problems = scale_problems(quick, target_only)
+    for done, (name, gamma, every, build) in enumerate(problems, start=1):
         mdp, r = build()
         for backup, lam in (("hard", None), ("soft", TEMPERATURE)):
-            t_plain, (V_plain, n_plain) = median_time(
-                partial(plain_loop, mdp, r, SCALE_TOL, lam), repeats=repeats
+            t_plain, (V_plain, n_plain, ok_plain) = median_time(
+                partial(plain_loop, mdp, r, SCALE_TOL, lam, budget_s), repeats=repeats
             )
-            t_before, (V_before, n_before) = median_time(
-                partial(before_loop, mdp, r, SCALE_TOL, lam), repeats=repeats
+            t_before, (V_before, n_before, ok_before) = median_time(
+                partial(before_loop, mdp, r, SCALE_TOL, lam, budget_s), repeats=repeats
             )
             f32_tol = float32_min_tol(gamma)
             runs = [
-                ("plain stacked-CSR loop", t_plain, V_plain, n_plain, SCALE_TOL),
-                ("before (previous value_iteration)", t_before, V_before, n_before, SCALE_TOL),
+                ("plain stacked-CSR loop", t_plain, V_plain, n_plain, ok_plain),
+                ("before (previous value_iteration)", t_before, V_before, n_before, ok_before),
             ]
             planners = [
-                ('method="vi"', "vi", np.float64, SCALE_TOL),
-                ('method="mpi"', "mpi", np.float64, SCALE_TOL),
-                ('method="auto" (default)', "auto", np.float64, SCALE_TOL),
-                (f'"auto", float32, tol {f32_tol:.1g}', "auto", np.float32, f32_tol),
+                ('method="vi"', dict(method="vi")),
+                ('method="mpi"', dict(method="mpi")),
+                ('method="auto" (default)', dict(method="auto")),
+                (f'"auto", float32, tol {f32_tol:.1g}', dict(method="auto", dtype=np.float32)),
             ]
-            for label, method, dtype, tol in planners[2:] if target_only else planners:
-                t, V = median_time(
-                    partial(new_planner, mdp, r, tol, lam, method=method, dtype=dtype), repeats=repeats
-                )
-                runs.append((label, t, V, count_sweeps(mdp, r, tol, lam, method, dtype), tol))
+            if target_only or not every:
+                planners = planners[2:]
+            elif not ok_before:  # the same algorithm as "before": it would stop at the budget too
+                planners = planners[1:]
+            for label, kw in planners:
+                tol = f32_tol if kw.get("dtype") is np.float32 else SCALE_TOL
+                t, (V, n, ok) = median_time(partial(new_planner, mdp, r, tol, lam, **kw), repeats=repeats)
+                runs.append((label, t, V, n, ok))
             scale = max(1.0, float(np.abs(V_plain).max()))
-            for label, t, V, n, _ in runs:
-                diff = float(np.abs(V - V_plain).max()) / scale
+            for label, t, V, n, ok in runs:
+                if not ok:
+                    diff = "-"
+                elif label == "plain stacked-CSR loop":
+                    diff = "0"
+                elif ok_plain:
+                    diff = f"{float(np.abs(V - V_plain).max()) / scale:.1e}"
+                else:
+                    diff = "- (plain loop not converged)"
                 target = "-"
                 if name == target_problem and gamma == 0.99 and label.startswith('method="auto"'):
-                    ok = t_plain / t >= SCALE_TARGETS[backup] and diff <= SCALE_VALUE_RTOL
-                    target = (
-                        f">= {SCALE_TARGETS[backup]:g}x, {SCALE_VALUE_RTOL:g}: {'met' if ok else 'NOT met'}"
-                    )
+                    fast = t_plain / t >= SCALE_TARGETS[backup]
+                    if ok_plain:
+                        good = fast and ok and float(diff) <= SCALE_VALUE_RTOL
+                        verdict_ = "met" if good else "NOT met"
+                    else:
+                        verdict_ = "met (lower bound)" if fast else "not decided (plain loop stopped)"
+                    target = f">= {SCALE_TARGETS[backup]:g}x, {SCALE_VALUE_RTOL:g}: {verdict_}"
                 rows.append(
                     [
                         name,
@@ -832,21 +886,24 @@ def at_scale(
                         gamma,
                         backup,
                         label,
-                        n,
-                        fmt_seconds(t),
-                        f"{t_plain / t:.2f}",
-                        f"{t_before / t:.2f}",
-                        f"{diff:.1e}",
+                        n if ok else f"> {n}",
+                        _capped_seconds(t, ok, n),
+                        _ratio(t_plain, ok_plain, t) if ok else "-",
+                        _ratio(t_before, ok_before, t) if ok else "-",
+                        diff,
                         target,
                     ]
                 )
-                plot.append((f"{name}\ngamma {gamma:g}", backup, label, t))
+                plot.append((f"{name}\ngamma {gamma:g}", backup, label, t, ok))
             print(format_table(headers, rows[-len(runs) :]), flush=True)
+        if on_problem is not None:
+            on_problem(headers, rows, plot, done, len(problems))
     return headers, rows, plot
 
 
-def scale_prose(rows: list[list[Any]], quick: bool) -> str:
-    """The paragraph quoting the measured ratios of the target problem (or of the quick one)."""
+def scale_prose(rows: list[list[Any]], quick: bool, budget_s: float) -> str:
+    """The paragraphs quoting the measured ratios of the target problem (or of the quick
+    one) and naming every run stopped at its budget."""
     side = "60x60" if quick else "300x300"
     found = {(row[4], row[5]): row for row in rows if row[0] == f"{side} slip grid" and row[3] == 0.99}
     parts = []
@@ -854,45 +911,85 @@ def scale_prose(rows: list[list[Any]], quick: bool) -> str:
         auto = found.get((backup, 'method="auto" (default)'))
         plain = found.get((backup, "plain stacked-CSR loop"))
         if auto and plain:
+            values = (
+                f"values within {auto[10]} of the plain loop's"
+                if auto[10][0].isdigit()
+                else "values not compared: the plain loop stopped at its budget"
+            )
             parts.append(
                 f"{backup}: {auto[8]}x the plain loop and {auto[9]}x the previous value iteration "
-                f"({auto[6]} sweeps against {plain[6]}, values within {auto[10]} of the plain loop's)"
+                f"({auto[6]} sweeps against {plain[6]}, {values})"
             )
-    lead = f"On the {side} slip grid at gamma = 0.99 the default planner ran " + "; ".join(parts) + "."
+    lead = (
+        f"On the {side} slip grid at gamma = 0.99 the default planner ran " + "; ".join(parts) + "."
+        if parts
+        else f"The {side} slip grid at gamma = 0.99 was not measured."
+    )
+    capped: dict[str, list[str]] = {}
+    for row in rows:
+        if str(row[6]).startswith(">"):
+            short = row[5].split(" (")[0]
+            capped.setdefault(f"{row[0]} at gamma {row[3]:g}, {row[4]}", []).append(f"{short} {row[7]}")
+    if capped:
+        listed = "; ".join(f"{where}: {', '.join(runs)}" for where, runs in capped.items())
+        lead += (
+            f'\n\nThe references stop after {budget_s:g} s (method="vi", the same algorithm as the '
+            "previous value iteration, runs only where that one converged): "
+            + listed
+            + ". Where a reference stopped, its time "
+            "is a lower bound, and so are the speed-ups against it (written ≥); the values are "
+            "compared with the plain loop's only where it converged."
+        )
     return (
-        lead + " A sweep of modified policy iteration is mostly an evaluation sweep of the current "
+        lead + "\n\nA sweep of modified policy iteration is mostly an evaluation sweep of the current "
         "policy's own S x S matrix (A times fewer nonzeros than P, no maximum, no exponentials); "
         "the error bound is checked after each full backup, so the guarantee is value iteration's. "
         '"auto" runs value iteration and switches once the bound\'s recent rate of decrease predicts '
-        "many more sweeps, so on the well-mixing random MDP it stays value iteration. "
+        "many more sweeps, so on a well-mixing MDP it stays value iteration. "
         "float32 rows run at the smallest tolerance float32 accepts there (4 * 2^-23 / (1 - gamma)) and "
         "are certified in float64, so they are not comparable one to one with the tol-1e-8 rows."
     )
 
 
-def scale_figure(plot: list[tuple[str, str, str, float]], path: Path) -> None:
-    """Seconds per planner (log scale), one group of bars per problem, hard and soft."""
+def scale_figure(plot: list[tuple[str, str, str, float, bool]], path: Path, budget_s: float) -> None:
+    """Seconds per planner (log scale), one group of bars per problem, hard and soft;
+    hatched bars are runs stopped at the budget (lower bounds); the legend below."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
 
-    problems = list(dict.fromkeys(p for p, _, _, _ in plot))
-    labels = list(dict.fromkeys(lab for _, _, lab, _ in plot))
-    fig, axes = plt.subplots(2, 1, figsize=(11, 8), sharex=True)
+    problems = list(dict.fromkeys(p for p, _, _, _, _ in plot))
+    labels = list(dict.fromkeys(lab for _, _, lab, _, _ in plot))
+    colors = {lab: f"C{j}" for j, lab in enumerate(labels)}
+    fig, axes = plt.subplots(2, 1, figsize=(11, 8.5), sharex=True)
     width = 0.8 / len(labels)
     for ax, backup in zip(axes, ("hard", "soft"), strict=True):
         for j, label in enumerate(labels):
-            times = {p: t for p, b, lab, t in plot if b == backup and lab == label}
-            xs = [i + (j - (len(labels) - 1) / 2) * width for i, p in enumerate(problems) if p in times]
-            ax.bar(xs, [times[p] for p in problems if p in times], width, label=label)
+            got = {p: (t, ok) for p, b, lab, t, ok in plot if b == backup and lab == label}
+            for i, p in enumerate(problems):
+                if p in got:
+                    t, ok = got[p]
+                    x = i + (j - (len(labels) - 1) / 2) * width
+                    ax.bar(x, t, width, color=colors[label], hatch=None if ok else "//", edgecolor="white")
         ax.set_yscale("log")
         ax.set_ylabel("seconds (log)")
         title = "max" if backup == "hard" else f"soft max, temperature {TEMPERATURE:g}"
         ax.set_title(f"{backup} Bellman backup ({title}), tol {SCALE_TOL:g} unless noted")
         ax.grid(True, axis="y", which="major", alpha=0.3)
     axes[1].set_xticks(range(len(problems)), problems, fontsize=8)
-    axes[0].legend(fontsize=8, ncol=3, loc="upper left")
+    handles = [Patch(color=colors[lab], label=lab) for lab in labels]
+    handles.append(
+        Patch(
+            facecolor="lightgray",
+            hatch="//",
+            edgecolor="white",
+            label=f"stopped at {budget_s:g} s (lower bound)",
+        )
+    )
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    fig.legend(handles=handles, loc="lower center", ncol=4, fontsize=8, frameon=False)
     save_figure(fig, path)
     plt.close(fig)
 
@@ -941,43 +1038,57 @@ def machine_line(load_start: float) -> str:
     )
 
 
-def scale_main(quick: bool, target_only: bool = False) -> None:
-    """The planning-at-scale part: table, prose, markdown and figure."""
+def scale_main(quick: bool, target_only: bool = False, budget_s: float = REFERENCE_BUDGET_S) -> None:
+    """The planning-at-scale part: table, prose, markdown and figure, rewritten after each
+    problem (a stopped run leaves the problems it finished, and says so)."""
     load_start = os.getloadavg()[0]
-    headers, rows, plot = at_scale(quick, repeats=3 if quick else 1, target_only=target_only)
-    table = format_table(headers, rows)
-    prose = scale_prose(rows, quick)
-    print(f"\n{table}\n\n{prose}", flush=True)
-    method = (
-        f"Every planner is asked for |V - V*| <= tol * max(1, max|V*|) with tol = {SCALE_TOL:g} (the float32 "
-        "rows: the smallest tolerance float32 accepts, 4 * 2^-23 / (1 - gamma)). The plain loop is "
-        "V <- max_a(r + gamma P V) on the stacked (S*A, S) CSR matrix with numpy's axis-1 reductions; "
-        '"before" is the previous value_iteration (column-wise maxima); both stop on MacQueen\'s bounds '
-        "(soft planning with a terminal state, which is pinned at 0: the contraction bound). "
-        f"Soft planning uses temperature {TEMPERATURE:g}. The grids: actions left/right/up/down/stay, the "
-        f"chosen move with probability {1 - SLIP:g}, otherwise a uniform random one of the five, a "
-        "terminal goal in the bottom-right corner paying 1 on arrival. The random MDP: 4 random "
-        "successors per pair, reward U[0, 1]. Sweeps count full backups and the cheaper evaluation "
-        "sweeps alike. Max rel. diff. is max|V - V_plain| / max(1, max|V_plain|). Times: "
-        f"{'median of 3 runs' if quick else 'one run each'}, back to back on a shared machine, so read "
-        "the ratios. A two-thread product (rows split in halves, scipy releases the GIL) is not used: "
-        "scipy has no threaded sparse product of its own, and on two shared cores the gain measures "
-        "the scheduler's share more than the product."
-    )
-    if target_only:
-        prose += (
-            " This run measured the target problem alone (--target-only: the plain loop, the previous "
-            'value iteration, "auto" and float32), not the other grids and the random MDP.'
-        )
-    sections = [
-        ("Modified policy iteration against plain value iteration", table + "\n\n" + prose),
-        ("Method", method + f"\n\nMachine: {machine_line(load_start)}."),
-    ]
     stem = "planning_scale_quick" if quick else "planning_scale"
-    write_markdown(
-        RESULTS_DIR / f"{stem}.md", sections, title=f"Planning at scale{' (quick)' if quick else ''}"
-    )
-    scale_figure(plot, RESULTS_DIR / f"{stem}.png")
+    problems = scale_problems(quick, target_only)
+
+    def write(headers: list[str], rows: list[list[Any]], plot: list[Any], done: int, total: int) -> None:
+        table = format_table(headers, rows)
+        prose = scale_prose(rows, quick, budget_s)
+        if target_only:
+            prose += (
+                "\n\nThis run measured the target problem alone (--target-only: the plain loop, the "
+                'previous value iteration, "auto" and float32), not the other grids and the random MDP.'
+            )
+        elif done < total:
+            prose += (
+                f"\n\nThis file holds the first {done} of the {total} problems; the run ended before "
+                "the others: " + ", ".join(f"{n} at gamma {g:g}" for n, g, _, _ in problems[done:]) + "."
+            )
+        method = (
+            f"Every planner is asked for |V - V*| <= tol * max(1, max|V*|) with tol = {SCALE_TOL:g} (the "
+            "float32 rows: the smallest tolerance float32 accepts, 4 * 2^-23 / (1 - gamma)). The plain loop "
+            "is V <- max_a(r + gamma P V) on the stacked (S*A, S) CSR matrix with numpy's axis-1 "
+            'reductions; "before" is the previous value_iteration (column-wise maxima); both stop on '
+            "MacQueen's bounds (soft planning with a terminal state, which is pinned at 0: the contraction "
+            f'bound), or after {budget_s:g} s; method="vi" (the same algorithm as the previous value '
+            "iteration) runs only where that one converged. The 1000x1000 grid runs at "
+            f'gamma {BIG_GAMMA:g} with the references, "auto" and float32 only. '
+            f"Soft planning uses temperature {TEMPERATURE:g}. The grids: actions left/right/up/down/stay, "
+            f"the chosen move with probability {1 - SLIP:g}, otherwise a uniform random one of the five, a "
+            "terminal goal in the bottom-right corner paying 1 on arrival. The random MDP: 4 random "
+            "successors per pair, reward U[0, 1]. Sweeps count full backups and the cheaper evaluation "
+            "sweeps alike. Max rel. diff. is max|V - V_plain| / max(1, max|V_plain|), where the plain "
+            f"loop converged. Times: {'median of 3 runs' if quick else 'one run each'}, back to back on a "
+            "shared machine, so read the ratios. A two-thread product (rows split in halves, scipy releases "
+            "the GIL) is not used: scipy has no threaded sparse product of its own, and on two shared "
+            "cores the gain measures the scheduler's share more than the product."
+        )
+        sections = [
+            ("Modified policy iteration against plain value iteration", table + "\n\n" + prose),
+            ("Method", method + f"\n\nMachine: {machine_line(load_start)}."),
+        ]
+        write_markdown(
+            RESULTS_DIR / f"{stem}.md", sections, title=f"Planning at scale{' (quick)' if quick else ''}"
+        )
+        scale_figure(plot, RESULTS_DIR / f"{stem}.png", budget_s)
+        if done == total:
+            print(f"\n{table}\n\n{prose}", flush=True)
+
+    at_scale(quick, repeats=3 if quick else 1, budget_s=budget_s, target_only=target_only, on_problem=write)
     print(f"\nwrote {RESULTS_DIR / f'{stem}.md'} and {stem}.png")
 
 
@@ -995,6 +1106,12 @@ def main(argv: list[str] | None = None) -> int:
         default="all",
         help="peers: against mdptoolbox and bettermdptools, memory, the LP (planning.md); scale: "
         "modified policy iteration against plain value iteration (planning_scale.md)",
+    )
+    parser.add_argument(
+        "--budget",
+        type=float,
+        default=REFERENCE_BUDGET_S,
+        help="seconds the plain loop and the previous value iteration get per problem (planning at scale)",
     )
     parser.add_argument(
         "--peer-timeout", type=float, default=3600.0, help="seconds before a peer run is killed"
@@ -1037,7 +1154,7 @@ def main(argv: list[str] | None = None) -> int:
         better_size, large_size, lp_sides, repeats = 10_000, 1_000_000, [10, 100], 5
 
     if args.part in ("all", "scale"):
-        scale_main(args.quick, args.target_only)
+        scale_main(args.quick, args.target_only, args.budget)
     if args.part == "scale":
         return 0
 

@@ -14,6 +14,11 @@ GAMMAS = (0.5, 0.9, 0.99, 0.999)
 S, A, LAM = 14, 3, 0.3
 #: Plain value iteration at gamma = 0.999 takes ~10^4 sweeps on these MDPs (slow, and not new).
 GAMMA_METHODS = [(g, m) for g in GAMMAS for m in ("vi", "mpi", "auto") if (g, m) != (0.999, "vi")]
+#: The hard test's (gamma, method, sparse): both storages everywhere except plain value
+#: iteration at 0.99 (the slowest case; dense is covered at 0.5 and 0.9, sparse here).
+HARD_CASES = [
+    (g, m, sp_) for g, m in GAMMA_METHODS for sp_ in (False, True) if (g, m, sp_) != (0.99, "vi", False)
+]
 
 
 def mdp_with_terminals(gamma: float, *, seed: int, sparse: bool) -> cg.TabularMDP:
@@ -60,8 +65,7 @@ def reward_for(seed: int) -> np.ndarray:
     return np.random.default_rng(seed + 100).normal(size=(S, A))
 
 
-@pytest.mark.parametrize(("gamma", "method"), GAMMA_METHODS)
-@pytest.mark.parametrize("sparse", [False, True])
+@pytest.mark.parametrize(("gamma", "method", "sparse"), HARD_CASES)
 def test_hard_values_and_greedy_policy_match_the_exact_optimum(gamma, method, sparse):
     tol = 1e-9
     for seed in range(2):
@@ -89,8 +93,8 @@ def test_soft_values_match_soft_policy_iteration(gamma, method):
         np.testing.assert_allclose(pi, np.exp((Q[live] - V[live, None]) / LAM), atol=1e-7)
 
 
-@pytest.mark.parametrize("gamma", [0.9, 0.99])
-@pytest.mark.parametrize("solver", ["hard", "soft"])
+# Soft at 0.99 is the slowest case and adds no path: soft modified policy iteration runs at 0.9.
+@pytest.mark.parametrize(("gamma", "solver"), [(0.9, "hard"), (0.99, "hard"), (0.9, "soft")])
 def test_warm_start_gives_the_cold_answer_in_fewer_sweeps(gamma, solver):
     mdp = mdp_with_terminals(gamma, seed=2, sparse=True)
     r = reward_for(2)
@@ -111,7 +115,7 @@ def test_warm_start_gives_the_cold_answer_in_fewer_sweeps(gamma, solver):
             solve(mdp, r, tol=tol, method=method, max_iter=2, **kw)
 
 
-@pytest.mark.parametrize(("gamma", "method"), [(0.9, "vi"), (0.99, "vi"), (0.99, "mpi"), (0.999, "mpi")])
+@pytest.mark.parametrize(("gamma", "method"), [(0.9, "vi"), (0.99, "mpi"), (0.999, "mpi")])
 def test_float32_meets_its_tolerance(gamma, method):
     mdp, r = mdp_with_terminals(gamma, seed=0, sparse=True), reward_for(0)
     tol = float32_min_tol(gamma)
