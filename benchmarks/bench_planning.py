@@ -894,7 +894,9 @@ def at_scale(
                         target,
                     ]
                 )
-                plot.append((f"{name}\ngamma {gamma:g}", backup, label, t, ok))
+                # One colour for float32 whatever its tolerance (the table gives it).
+                bar = '"auto", float32, smallest tol' if "float32" in label else label
+                plot.append((f"{name}\ngamma {gamma:g}", backup, bar, t, ok))
             print(format_table(headers, rows[-len(runs) :]), flush=True)
         if on_problem is not None:
             on_problem(headers, rows, plot, done, len(problems))
