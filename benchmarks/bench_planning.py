@@ -829,7 +829,7 @@ def at_scale(
         "target",
     ]
     rows, plot = [], []
-    target_problem = f"{60 if quick else 300}x{60 if quick else 300} slip grid"
+    target_problem = "300x300 slip grid"  # the target; the quick run has none
     problems = scale_problems(quick, target_only)
     for done, (name, gamma, every, build) in enumerate(problems, start=1):
         mdp, r = build()
