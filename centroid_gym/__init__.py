@@ -28,7 +28,6 @@ _GROUPS: dict[str, dict[str, tuple[str, ...]]] = {
             "boltzmann_policy",
             "greedy_policy",
             "occupancy",
-            "plan",
             "policy_evaluation",
             "policy_transitions",
             "soft_value_iteration",
@@ -36,6 +35,7 @@ _GROUPS: dict[str, dict[str, tuple[str, ...]]] = {
             "value_iteration",
         ),
         "lp": ("constrained_plan", "flow_constraints", "policy_from_occupancy"),
+        "planner": ("plan",),
     },
     # Demonstrations (docs/api/data.md): experts, recording (serial or in shards), the
     # dataset and its counts, states of non-Discrete spaces.

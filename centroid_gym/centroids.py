@@ -81,7 +81,8 @@ from centroid_gym.behavior import MODELS
 from centroid_gym.counts import Counts, _every_visit_counts, _first_visit_counts
 from centroid_gym.data import Demonstrations, _check_json, _copy_json
 from centroid_gym.mdp import TabularMDP, check_mdp
-from centroid_gym.planning import plan, policy_transitions, support
+from centroid_gym.planner import plan
+from centroid_gym.planning import policy_transitions, support
 
 __all__ = [
     "MODELS",

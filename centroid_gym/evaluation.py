@@ -38,7 +38,8 @@ from centroid_gym._checks import (
     describe,
 )
 from centroid_gym.mdp import TabularMDP, check_mdp
-from centroid_gym.planning import occupancy, plan
+from centroid_gym.planner import plan
+from centroid_gym.planning import occupancy
 
 __all__ = [
     "Estimate",

@@ -20,6 +20,7 @@ from scipy.optimize import linprog
 
 from centroid_gym._checks import check_reward
 from centroid_gym.mdp import TabularMDP
+from centroid_gym.planning import greedy_policy, occupancy, policy_evaluation, value_iteration
 
 __all__ = [
     "constrained_plan",
@@ -123,8 +124,6 @@ def _min_cost_policy(mdp: TabularMDP, cost: Any) -> tuple[np.ndarray, float]:
     is relative to the values, so costs of ``1e-8`` beside ``1`` keep their digits; an LP's
     absolute tolerances would not), then the greedy policy's own cost by an exact solve.
     """
-    from centroid_gym.planning import greedy_policy, value_iteration
-
     a_ub, _ = cost_constraint(mdp, cost, 0.0)
     c = a_ub.reshape(mdp.n_states, mdp.n_actions)
     _, Q = value_iteration(mdp, -c * _unit_scale(c))
@@ -134,8 +133,6 @@ def _min_cost_policy(mdp: TabularMDP, cost: Any) -> tuple[np.ndarray, float]:
 
 def _start_cost(mdp: TabularMDP, pi: np.ndarray, c: np.ndarray) -> float:
     """``V^pi(mu0; c)``, evaluated by the exact solve of :func:`policy_evaluation`."""
-    from centroid_gym.planning import policy_evaluation
-
     return float(np.asarray(mdp.initial) @ policy_evaluation(mdp, pi, c))
 
 
@@ -202,8 +199,6 @@ def constrained_plan(mdp: TabularMDP, reward: Any, cost: Any, budget: Any) -> np
         return pi_min
     # The solver's point is over the budget by its tolerance: move its occupancy towards
     # the least-cost one, aiming just inside the budget.
-    from centroid_gym.planning import occupancy
-
     target = max(best, k * (1.0 - _BUDGET_RTOL))
     lam = 1.0 if J <= best else min(1.0, (J - target) / (J - best))
     d = (1.0 - lam) * occupancy(mdp, pi) + lam * occupancy(mdp, pi_min)

@@ -23,10 +23,9 @@ ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = {"centroid_gym": ROOT / "centroid_gym", "centroid_envs": ROOT / "envs" / "centroid_envs"}
 #: The applications on top of the library: they may import the suite and the experiments.
 APPLICATIONS = {"centroid_gym.cli"}
-#: Call-time imports that close a cycle, known and left as they are: ``planning.plan``
-#: hands a budget to the LP of ``lp``, whose degenerate cases plan with ``planning``'s
-#: value iteration (imported inside the functions). Removing an edge here hides only it.
-CALL_TIME_CYCLES = {("centroid_gym.lp", "centroid_gym.planning")}
+#: Call-time imports that close a cycle and are tolerated (none: ``plan`` sits in
+#: ``planner``, above both ``planning`` and ``lp``). An edge listed here hides only it.
+CALL_TIME_CYCLES: set[tuple[str, str]] = set()
 #: The one-release aliases of the old module paths (they re-export the experiments).
 ALIASES = {"centroid_gym.scenarios", "centroid_gym.sweep"}
 

@@ -35,7 +35,7 @@ from centroid_gym._io import atomic_open
 from centroid_gym.data import Demonstrations
 from centroid_gym.evaluation import normalized_suboptimality
 from centroid_gym.mdp import TabularMDP
-from centroid_gym.planning import plan
+from centroid_gym.planner import plan
 
 __all__ = [
     "PROBLEM_KEYS",

@@ -22,7 +22,7 @@ from centroid_gym.baselines._empirical import check_demonstrations, check_source
 from centroid_gym.data import Demonstrations
 from centroid_gym.feasible import MODELS, sample_feasible_rewards
 from centroid_gym.mdp import TabularMDP
-from centroid_gym.planning import plan
+from centroid_gym.planner import plan
 
 __all__ = ["BestCaseResult", "best_case"]
 

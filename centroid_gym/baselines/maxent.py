@@ -49,11 +49,11 @@ from centroid_gym.baselines._empirical import (
 )
 from centroid_gym.data import Demonstrations
 from centroid_gym.mdp import TabularMDP, check_mdp
+from centroid_gym.planner import plan
 from centroid_gym.planning import (
     ConvergenceWarning,
     boltzmann_policy,
     occupancy,
-    plan,
     policy_transitions,
     soft_value_iteration,
 )

@@ -44,7 +44,7 @@ from centroid_gym.baselines._empirical import (
 )
 from centroid_gym.data import Demonstrations
 from centroid_gym.mdp import TabularMDP
-from centroid_gym.planning import plan
+from centroid_gym.planner import plan
 
 __all__ = [
     "PolicyWalkChains",

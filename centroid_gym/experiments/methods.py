@@ -138,7 +138,7 @@ class FittedReward:
 
 # -- the methods ---------------------------------------------------------------------------
 def _plan(target: TabularMDP, reward: np.ndarray, cost: Any, budget: Any) -> np.ndarray:
-    from centroid_gym.planning import plan
+    from centroid_gym.planner import plan
 
     return plan(target, reward, cost=cost, budget=budget)
 

@@ -43,7 +43,8 @@ from centroid_gym.experiments.scenarios import (
 )
 from centroid_gym.feasible import feasible_reward_mean, sample_feasible_rewards
 from centroid_gym.mdp import TabularModel
-from centroid_gym.planning import occupancy, plan, support
+from centroid_gym.planner import plan
+from centroid_gym.planning import occupancy, support
 from centroid_gym.recording import collect
 
 __all__ = [
