@@ -23,7 +23,14 @@ the block between the transfer-summary markers in README.md and docs/transfer.md
 ``--quick`` writes *_quick files and touches neither.
 """
 
+# ruff: noqa: E402  (the BLAS thread count is set before numpy loads)
 from __future__ import annotations
+
+import os
+
+# One BLAS thread per process (the Ray workers inherit it): the sweep runs one job per core.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 import argparse
 import json
@@ -47,6 +54,15 @@ from centroid_gym.experiments import (
     run_job,
     summarize,
 )
+from centroid_gym.experiments.baseline_jobs import (
+    MAXENT_ALPHAS,
+    MAXENT_FEATURES,
+    MAXENT_FOLDS,
+    POLICY_WALK_CHAINS,
+    alpha_jobs,
+    choose_alphas,
+    run_policy_walk_chains,
+)
 from centroid_gym.experiments.sweep import add_sweep_arguments, run_sweep, sweep_options
 from centroid_gym.plotting import plot_curves
 
@@ -64,24 +80,26 @@ QUICK = (
     "cliff-slip-0.20",
     "cliff-slip-0.67",
 )
-#: Budgets of the two slow baselines: MaxEnt gradient steps, PolicyWalk recorded samples
-#: (after a burn-in of half as many). Taxi (500 states, 6 actions) gets smaller ones.
-BASELINE_BUDGET = {"maxent_iter": 300, "policy_walk_samples": 2000}
-QUICK_BUDGET = {"maxent_iter": 100, "policy_walk_samples": 500}
-SLOW_BASELINES = {"taxi": {"maxent_iter": 30, "policy_walk_samples": 100}}
+#: Budgets of the slow baselines: the most L-BFGS iterations of MaxEnt, and PolicyWalk's
+#: chains (4 per seed): burn-in sweeps (a sweep is S A single-coordinate proposals), draws
+#: per sweep, draws per chain in the first round and the cap (each later round doubles a
+#: chain that has not converged). Taxi (500 states, 6 actions) gets a smaller chain budget.
+BASELINE_BUDGET = {"maxent_iter": 3000, "policy_walk_samples": 40}
+QUICK_BUDGET = {"maxent_iter": 3000, "policy_walk_samples": 20}
+CHAIN_BUDGET = {"burn_in_sweeps": 5, "draws_per_sweep": 2, "n_draws": 40, "max_draws": 40}
+QUICK_CHAIN_BUDGET = {"burn_in_sweeps": 3, "draws_per_sweep": 2, "n_draws": 20, "max_draws": 20}
+SLOW_CHAINS = {"taxi": {"burn_in_sweeps": 1, "draws_per_sweep": 4, "n_draws": 8, "max_draws": 8}}
+SLOW_BASELINES: dict[str, dict[str, int]] = {}
 #: Taxi's OPT draws need one 500x500 determinant per draw (the prior's k_pi): fewer of them.
 SLOW_DRAWS = {"taxi": {"n_draws": 500, "max_draws": 500}}
 #: Draws of the expected optimal value: at least MIN, more (blocks of 500) until its
 #: standard error is 0.2% of the criterion's scale, at most MAX.
 DRAWS = {"n_draws": 1000, "max_draws": 10_000, "rel_stderr": 0.002}
 QUICK_DRAWS = {"n_draws": 300, "max_draws": 1000, "rel_stderr": 0.01}
-#: Convergence thresholds of the table: MaxEnt's largest reward change over the last
-#: half of its steps (relative to the reward's largest entry), PolicyWalk's largest
-#: change of the posterior mean between a chain of half the samples and the full one
-#: (the prior box [-1, 1] has width 2).
-MAXENT_TOL, POLICY_WALK_TOL = 0.01, 0.05
 #: Methods of the summary table, in order; "centroid" is the scenario's own model, estimated.
-SUMMARY = ("centroid", "centroid-exact", "mimic", "bc", "best-case", "maxent", "policy-walk")
+SUMMARY = ("centroid", "centroid-exact", "mimic", "bc", "best-case", "maxent", "maxent-state", "policy-walk")
+#: Methods with a convergence criterion (their rows count only when it passes).
+ITERATIVE = ("maxent", "maxent-state", "policy-walk")
 #: Methods drawn in the policy panels.
 PANELS = {
     "authors-opt": ("centroid", "centroid-exact", "mimic", "bc", "best-case"),
@@ -94,7 +112,8 @@ DEFAULT_PANELS = ("mimic", "centroid")
 
 
 def make_jobs(names: Sequence[str], seeds: Sequence[int], *, quick: bool) -> list[dict[str, Any]]:
-    """The flat job list: references first, then one run per (scenario, seed)."""
+    """The first stage: one reference job per (scenario, target discount) and MaxEnt's
+    cross-validation folds (seed 0's demonstrations)."""
     draws = QUICK_DRAWS if quick else DRAWS
     jobs: list[dict[str, Any]] = []
     for name in names:
@@ -103,26 +122,62 @@ def make_jobs(names: Sequence[str], seeds: Sequence[int], *, quick: bool) -> lis
             jobs.append(
                 {"kind": "reference", "scenario": name, "target_gamma": g, "seed": 0, **draws, **extra}
             )
+    return jobs + alpha_jobs(names, seed=seeds[0])
+
+
+def run_jobs_for(
+    names: Sequence[str],
+    seeds: Sequence[int],
+    alphas: dict[str, dict[str, Any]],
+    posteriors: dict[tuple[str, int], dict[str, Any]],
+    *,
+    quick: bool,
+) -> list[dict[str, Any]]:
+    """The last stage: one run per (scenario, seed), with MaxEnt's chosen alphas and
+    PolicyWalk's posterior from its chain jobs."""
+    jobs = []
     for name in names:
         budget = (QUICK_BUDGET if quick else BASELINE_BUDGET) | SLOW_BASELINES.get(name, {})
+        chosen = {f: a["alpha"] for f, a in alphas.get(name, {}).items()}
         for seed in seeds:
             keep = seed == seeds[0] and SCENARIOS[name].grid is not None
-            jobs.append({"kind": "run", "scenario": name, "seed": seed, "policies": keep, **budget})
+            job = {"kind": "run", "scenario": name, "seed": seed, "policies": keep, **budget,
+                   "maxent_alpha": chosen}
+            if (name, seed) in posteriors:
+                job["posteriors"] = {"policy-walk": posteriors[(name, seed)]}
+            jobs.append(job)
     return jobs
 
 
+def _records(jobs: Sequence[dict[str, Any]], failed: list[str], out_jobs: str | None, **sweep: Any) -> list:
+    records = run_sweep(run_job, list(jobs), out_dir=out_jobs, **sweep)
+    for r in records:
+        if not r.ok:
+            failed.append(f"{r.job['kind']} {r.job['scenario']} (seed {r.job.get('seed')}): {r.error}")
+    return [r.result if r.ok else None for r in records]
+
+
 def run_jobs(
-    jobs: Sequence[dict[str, Any]], *, out_jobs: str | None = None, **sweep: Any
+    names: Sequence[str], seeds: Sequence[int], *, quick: bool, out_jobs: str | None = None, **sweep: Any
 ) -> tuple[list[dict], list[str]]:
-    """Run the jobs through :func:`centroid_gym.run_sweep`; return the results of the jobs
-    that finished, in job order, and one line per failed job. A ``run`` job whose
+    """Every stage through :func:`centroid_gym.run_sweep`: the references and MaxEnt's folds,
+    then PolicyWalk's chains round by round, then the runs. Returns the results that
+    finished (references, folds and runs; the chains' draws are summarised into the
+    runs' diagnostics), in job order, and one line per failed job. A ``run`` job whose
     scenario's reference failed cannot be normalised and is reported with it."""
-    records = run_sweep(run_job, jobs, out_dir=out_jobs, **sweep)
-    failed = [
-        f"{r.job['kind']} {r.job['scenario']} (seed {r.job['seed']}): {r.error}" for r in records if not r.ok
-    ]
-    lost = {r.job["scenario"] for r in records if not r.ok and r.job["kind"] == "reference"}
-    results = [r.result for r in records if r.ok and r.job["scenario"] not in lost]
+    failed: list[str] = []
+    first = [r for r in _records(make_jobs(names, seeds, quick=quick), failed, out_jobs, **sweep) if r]
+    alphas = choose_alphas(first)
+    chain_budget = QUICK_CHAIN_BUDGET if quick else CHAIN_BUDGET
+    posteriors = run_policy_walk_chains(
+        [(n, s) for n in names for s in seeds],
+        lambda jobs: _records(jobs, failed, out_jobs, **sweep),
+        budget=lambda name: chain_budget | ({} if quick else SLOW_CHAINS.get(name, {})),
+    )
+    runs = _records(run_jobs_for(names, seeds, alphas, posteriors, quick=quick), failed, out_jobs, **sweep)
+    results = first + [r for r in runs if r]
+    lost = set(names) - {r["scenario"] for r in first if r["kind"] == "reference"}
+    results = [r for r in results if r["scenario"] not in lost]
     failed += [f"every job of {name}: its reference job failed" for name in sorted(lost)]
     return results, failed
 
@@ -133,10 +188,91 @@ def _num(x: float, digits: int = 2) -> str:
     return f"{x:.{digits}f}".replace("-0." + "0" * digits, "0." + "0" * digits)
 
 
-def _cell(row: dict[str, Any] | None, key: str = "suboptimality") -> str:
+def _cell(row: dict[str, Any] | None, key: str = "suboptimality", alpha: float | None = None) -> str:
     if row is None or not np.isfinite(row[key]):
         return "n/a"
-    return f"{_num(row[key])} ± {row[key + '_se']:.2f}"
+    text = f"{_num(row[key])} ± {row[key + '_se']:.2f}"
+    if alpha is not None:
+        text += f" (alpha {alpha:g})"
+    if row.get("converged") is False:
+        text += " **not converged**"
+    return text
+
+
+def _alpha_of(alphas: dict[str, dict[str, Any]], name: str, method: str) -> float | None:
+    features = MAXENT_FEATURES.get(method)
+    return None if features is None else alphas.get(name, {}).get(features, {}).get("alpha")
+
+
+def verdicts(results: list[dict]) -> dict[tuple[str, float], dict[str, Any]]:
+    """Per (scenario, target discount): the estimated centroid against the best baseline
+    that meets the constraint and whose diagnostics pass (rows without a convergence
+    record, as in results written before there was one, count): ``verdict`` (win, tie or
+    loss within two standard errors plus 0.005), ``best``, the values, and the baselines
+    left out as not converged."""
+    rows = summarize(apply_references(results))
+    idx = _index(rows)
+    out = {}
+    for (name, g, m), own in idx.items():
+        if name not in SCENARIOS or m != f"centroid-{SCENARIOS[name].model}":
+            continue
+        base, dropped = {}, []
+        for (n2, g2, m2), r in idx.items():
+            if n2 != name or g2 != g or m2 == "oracle" or m2.startswith("centroid"):
+                continue
+            if not np.isfinite(r["suboptimality"]) or r["violation"] > 1e-9:
+                continue
+            if r.get("converged") is False:
+                dropped.append(m2)
+                continue
+            base[m2] = r
+        if not base:
+            continue
+        bm, br = min(base.items(), key=lambda kv: kv[1]["suboptimality"])
+        diff = own["suboptimality"] - br["suboptimality"]
+        tol = 2 * np.hypot(own["suboptimality_se"], br["suboptimality_se"]) + 0.005
+        out[(name, g)] = {
+            "verdict": "tie" if abs(diff) <= tol else "win" if diff < 0 else "loss",
+            "best": bm, "best_value": br["suboptimality"], "own": own["suboptimality"], "dropped": dropped,
+        }
+    return out
+
+
+def verdict_changes(old: list[dict], new: list[dict]) -> list[str]:
+    """The rows whose verdict differs between two result lists, with the reason."""
+    a, b = verdicts(old), verdicts(new)
+    lines = []
+    for key in b:
+        if key not in a or a[key]["verdict"] == b[key]["verdict"]:
+            continue
+        (name, g), va, vb = key, a[key], b[key]
+        why = []
+        if va["best"] != vb["best"]:
+            why.append(f"the best baseline was {va['best']} ({_num(va['best_value'])}), now {vb['best']} "
+                       f"({_num(vb['best_value'])})")
+            if va["best"] in vb["dropped"]:
+                why.append(f"{va['best']} did not converge")
+        else:
+            why.append(f"{vb['best']} moved from {_num(va['best_value'])} to {_num(vb['best_value'])}")
+        if abs(va["own"] - vb["own"]) > 0.005:
+            why.append(f"the centroid moved from {_num(va['own'])} to {_num(vb['own'])}")
+        lines.append(f"`{name}` ({G} {g:g}): {va['verdict']} -> {vb['verdict']}: " + "; ".join(why))
+    return lines
+
+
+def _failure_reasons(results: list[dict], method: str, names: Sequence[str]) -> str:
+    """``name (worst diagnostic over seeds)`` for each scenario where ``method`` failed."""
+    conv = _convergence(results)
+    out = []
+    for n in names:
+        c = conv.get(n, {})
+        if method == "policy-walk":
+            out.append(f"{n} (R-hat {c.get('policy_walk_max_rhat', float('nan')):.2f}, "
+                       f"ESS {c.get('policy_walk_min_ess', float('nan')):.0f})")
+        else:
+            key = method.replace("-", "_") + "_grad_norm"
+            out.append(f"{n} (gradient {c.get(key, float('nan')):.1e})")
+    return ", ".join(out)
 
 
 def _index(rows: list[dict[str, Any]]) -> dict[tuple[str, float, str], dict[str, Any]]:
@@ -155,10 +291,16 @@ def _convergence(results: list[dict]) -> dict[str, dict[str, float]]:
     return conv
 
 
-def summary_text(results: list[dict], *, figures: str, budget: dict[str, int] = BASELINE_BUDGET) -> str:
+def summary_text(
+    results: list[dict], *, figures: str, previous: list[dict] | None = None, chains: dict | None = None
+) -> str:
     """The summary table and the prose "where the centroid wins and loses", from the numbers.
-    ``figures``: the relative path prefix of the figures (for links)."""
+    ``figures``: the relative path prefix of the figures (for links); ``previous``: the
+    results of the last committed run, to list the rows whose verdict changed."""
+    chains = CHAIN_BUDGET if chains is None else chains
     rows = summarize(apply_references(results))
+    alphas = choose_alphas(results)
+    ver = verdicts(results)
     idx = _index(rows)
     refs = [r for r in results if r["kind"] == "reference"]
     scen = list(dict.fromkeys(r["scenario"] for r in rows))
@@ -182,7 +324,7 @@ def summary_text(results: list[dict], *, figures: str, budget: dict[str, int] = 
             subs = {}
             for m in SUMMARY:
                 row = own if m == "centroid" else idx.get((name, g, m))
-                cells.append(_cell(row))
+                cells.append(_cell(row, alpha=_alpha_of(alphas, name, m)))
                 if row is not None and np.isfinite(row["suboptimality"]):
                     subs[m] = row
             # Prior criterion: the exact centroid against the best other method.
@@ -209,32 +351,23 @@ def summary_text(results: list[dict], *, figures: str, budget: dict[str, int] = 
                     exact_best += 1
             lines.append(f"| {name} | {g:g} | {sc.n_episodes} | " + " | ".join(cells) + f" | {prior} |")
             # Wins and losses by the true reward: the estimated centroid against the best
-            # baseline (every method but the centroids and the oracle), within 2 standard errors.
-            base = {
-                m: r
-                for m, r in subs.items()
-                if m not in ("centroid", "centroid-exact") and r["violation"] <= 1e-9
-            }
+            # baseline (every method but the centroids and the oracle) that meets the
+            # constraint and converged, within 2 standard errors.
             broke = [m for m, r in subs.items() if r["violation"] > 1e-9]
             if broke:
                 breakers.append(f"`{name}` ({G} {g:g}): {', '.join(broke)}")
-            if own is not None and base:
-                bm, br = min(base.items(), key=lambda kv: kv[1]["suboptimality"])
-                diff = own["suboptimality"] - br["suboptimality"]
-                tol = 2 * np.hypot(own["suboptimality_se"], br["suboptimality_se"]) + 0.005
+            v = ver.get((name, g))
+            if v is not None:
                 label = (
-                    f"`{name}` ({G} {g:g}): centroid {_num(own['suboptimality'])}, best baseline {bm} "
-                    f"{_num(br['suboptimality'])}"
+                    f"`{name}` ({G} {g:g}): centroid {_num(v['own'])}, best baseline {v['best']} "
+                    f"{_num(v['best_value'])}"
                 )
-                (ties if abs(diff) <= tol else wins if diff < 0 else losses).append(label)
+                {"tie": ties, "win": wins, "loss": losses}[v["verdict"]].append(label)
             if ex is not None and own is not None and own["suboptimality"] - ex["suboptimality"] > 0.05:
                 estimation.append(
                     f"`{name}` ({G} {g:g}): estimated {own['suboptimality']:.2f}, "
                     f"exact {ex['suboptimality']:.2f}"
                 )
-    conv = _convergence(results)
-    me_bad = sorted(n for n, c in conv.items() if c.get("maxent_change", 0) > MAXENT_TOL)
-    pw_bad = sorted(n for n, c in conv.items() if c.get("policy_walk_change", 0) > POLICY_WALK_TOL)
     sweep = [n for n in SLIP_SCENARIOS if n in scen]
     text = [
         f"Normalised suboptimality under the expert's true reward in M' (0 = the oracle that plans "
@@ -285,25 +418,36 @@ def summary_text(results: list[dict], *, figures: str, budget: dict[str, int] = 
             "slips the more often that path falls. Past the point where the curve crosses 1 it is "
             "worse than random: a property of the method (it trusts the demonstrated states), not a bug."
         )
-    me_dec = sorted(n for n, c in conv.items() if c.get("maxent_policy_change", 0) > 0.01)
-    pw_dec = sorted(n for n, c in conv.items() if c.get("policy_walk_policy_change", 0) > 0.01)
-    text.append(
-        f"- **Budgets of the slow baselines** (MaxEnt {budget['maxent_iter']} gradient steps, "
-        f"PolicyWalk {budget['policy_walk_samples']} samples; see the convergence table of "
-        f"the full results): MaxEnt's reward still changed by more than {MAXENT_TOL:g} (relative) over "
-        f"the last half of its steps in {len(me_bad)} of {len(conv)} scenarios, and PolicyWalk's "
-        f"posterior mean moved by more than {POLICY_WALK_TOL:g} between chains of half and full length "
-        f"in {len(pw_bad)} of {len(conv)}: "
-        + (
-            "they did **not converge**, and their rows are what these budgets give. "
-            if me_bad or pw_bad
-            else "all converged. "
+    # Convergence: per iterative method, the rows (scenario, discount) that pass, and why others fail.
+    conv_lines = []
+    for m in ITERATIVE:
+        mine = [r for r in rows if r["method"] == m and r["scenario"] in scen]
+        bad = sorted({r["scenario"] for r in mine if r.get("converged") is False})
+        good = sum(1 for r in mine if r.get("converged") is True)
+        reason = _failure_reasons(results, m, bad)
+        conv_lines.append(
+            f"{m} passes in {good} of {len(mine)} rows" + (f"; not converged: {reason}" if bad else "")
         )
-        + f"What they do in M' changed over the last half of the budget (total variation of the "
-        f"occupancies above 0.01) in {len(me_dec)} scenarios for MaxEnt"
-        + (f" ({', '.join(me_dec)})" if me_dec else "")
-        + f" and {len(pw_dec)} for PolicyWalk."
+    text.append(
+        "- **Convergence of the iterative baselines** (their criteria: MaxEnt, the gradient's sup-norm "
+        "<= 1e-8 at the MAP under its Gaussian prior, the prior's strength chosen per scenario by "
+        "5-fold held-out likelihood on seed 0's demonstrations over alpha in "
+        + ", ".join(f"{a:g}" for a in MAXENT_ALPHAS)
+        + f"; PolicyWalk, split rank-normalised R-hat <= 1.01 and bulk ESS >= 400 on every coordinate of "
+        f"a non-terminal state over {POLICY_WALK_CHAINS} chains, capped at {chains['burn_in_sweeps']} "
+        f"sweeps of burn-in and {chains['max_draws']} draws per chain, {chains['draws_per_sweep']} per "
+        "sweep of S A proposals): "
+        + "; ".join(conv_lines)
+        + ". Rows that did not converge are marked in the tables and left out of the wins, ties and "
+        "losses above."
     )
+    if previous is not None:
+        changes = verdict_changes(previous, results)
+        text.append(
+            f"- **Verdicts changed against the previous committed results** ({len(changes)} rows): "
+            + ("; ".join(changes) or "none")
+            + "."
+        )
     text += [
         "",
         f"![slip sweep]({figures}transfer_slip_sweep.png)",
@@ -318,8 +462,27 @@ def summary_text(results: list[dict], *, figures: str, budget: dict[str, int] = 
     return "\n".join(text) + "\n"
 
 
+def load_previous(path: Path) -> list[dict] | None:
+    """The job results of a results file written earlier (``transfer.json``), ready for
+    :func:`verdict_changes`; ``None`` when there is none."""
+    if not path.exists():
+        return None
+    with open(path) as fh:
+        old = json.load(fh)
+    for r in old:  # the results file leaves the wall times out
+        for row in r.get("results", []) if r.get("kind") == "run" else []:
+            row.setdefault("seconds", None)
+    return old
+
+
 def report(
-    results: list[dict], names: Sequence[str], *, quick: bool, failed: Sequence[str], out: Path
+    results: list[dict],
+    names: Sequence[str],
+    *,
+    quick: bool,
+    failed: Sequence[str],
+    out: Path,
+    previous: list[dict] | None = None,
 ) -> str:
     """Write the tables, the summary and the figures; return the full table. Nothing
     written here depends on wall times, so every backend writes the same bytes."""
@@ -330,6 +493,7 @@ def report(
     refs = [r for r in results if r["kind"] == "reference"]
     conv = _convergence(results)
     budget = QUICK_BUDGET if quick else BASELINE_BUDGET
+    chains = QUICK_CHAIN_BUDGET if quick else CHAIN_BUDGET
     draws = QUICK_DRAWS if quick else DRAWS
     lines = [
         "# Transfer benchmark" + (" (quick run)" if quick else ""),
@@ -356,10 +520,12 @@ def report(
         "",
         "Methods: `centroid-opt|mce|birl` (estimated from the demonstrations), `centroid-exact` "
         "(closed form, known expert, the scenario's model), `mimic`, `bc` (BC transfer), "
-        "`best-case` (one random feasible reward), `maxent` (MaxEnt IRL), `policy-walk` (Bayesian "
-        f"IRL, hypercube prior), `oracle` (plans with the true reward). Budgets: {budget}"
-        + (f", Taxi {SLOW_BASELINES['taxi']}" if "taxi" in names else "")
-        + ".",
+        "`best-case` (one random feasible reward), `maxent` and `maxent-state` (MaxEnt IRL, "
+        "state-action and state-only rewards, MAP under a Gaussian prior), `policy-walk` (Bayesian "
+        f"IRL, hypercube prior, {POLICY_WALK_CHAINS} chains), `oracle` (plans with the true reward). "
+        f"Budgets: {budget}; PolicyWalk's chains {chains}"
+        + (f", Taxi {SLOW_CHAINS['taxi']}" if "taxi" in names and not quick else "")
+        + ". A method whose convergence criterion failed on any seed is marked *(not converged)*.",
         "",
         "## Scenarios",
         "",
@@ -389,38 +555,54 @@ def report(
             for r in refs
         ),
         "",
-        "## Convergence of the slow baselines",
+        "## Convergence of the iterative baselines",
         "",
-        "How it was checked (worst over seeds). MaxEnt ran its budget in two halves, the second "
-        "warm-started at the first's reward (the same as one run): *reward change* is the largest "
-        "change of the reward over the last half of the steps, relative to its largest entry; "
-        "*gap* is the final occupancy gap `||d_E - d_pi||_1` in M (its objective; 0 at the "
-        "optimum). PolicyWalk ran a second chain with half the samples: *mean change* is the "
-        "largest change of the posterior mean between the two (the prior box has width 2), and "
-        "the median effective sample size of the full chain is shown. For both, *decision change* "
-        "is the total-variation distance between the occupancies in M' of the plans on the "
-        "half-budget and the full-budget reward: 0 means the last half of the budget did not "
-        f"change what the method does in M'. Converged: reward change <= {MAXENT_TOL:g} (MaxEnt), "
-        f"mean change <= {POLICY_WALK_TOL:g} (PolicyWalk). MaxEnt's reward cannot converge on "
-        "demonstrations that leave pairs unvisited: its likelihood then has no finite maximiser "
-        "(the reward of an unvisited pair drifts to minus infinity), so the decision change is "
-        "the figure that tells whether its rows are stable.",
+        "Worst over seeds. **MaxEnt** (`maxent`: state-action rewards, `maxent-state`: state-only) "
+        "is the MAP under a Gaussian prior of precision alpha, by L-BFGS: converged when the "
+        "sup-norm of the objective's gradient is at most 1e-8. alpha is chosen per scenario and "
+        f"feature set by {MAXENT_FOLDS}-fold cross-validation over the episodes of seed 0's "
+        "demonstrations (the held-out episodes' discounted log-likelihood under the fitted soft "
+        "policy; never the target), on the grid " + ", ".join(f"{a:g}" for a in MAXENT_ALPHAS)
+        + ". **PolicyWalk**: split rank-normalised R-hat and bulk ESS (ArviZ) over "
+        f"{POLICY_WALK_CHAINS} chains, on every coordinate of a non-terminal state; converged "
+        "when R-hat <= 1.01 and ESS >= 400 everywhere. The chains start from the prior, adapt "
+        "each coordinate's step during burn-in towards an acceptance of 0.35, and stop at the "
+        "declared cap when they have not converged.",
         "",
-        "| scenario | MaxEnt reward change | gap | decision change | converged | "
-        "PolicyWalk mean change | median ESS | decision change | converged |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| scenario | maxent alpha | gradient | converged | maxent-state alpha | gradient | converged | "
+        "PolicyWalk max R-hat | min ESS | draws/chain | acceptance | converged |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
+    alphas = choose_alphas(results)
+    ok = {(r["scenario"], r["method"]): r.get("converged") for r in rows}
+    yes = {True: "yes", False: "**no**", None: "n/a"}
     for name in names:
         c = conv.get(name, {})
         if not c:
             continue
+        a = alphas.get(name, {})
+        nan = float("nan")
         lines.append(
-            f"| {name} | {c['maxent_change']:.3f} | {c['maxent_gap']:.4f} | "
-            f"{c.get('maxent_policy_change', float('nan')):.3f} | "
-            f"{'yes' if c['maxent_change'] <= MAXENT_TOL else 'no'} | {c['policy_walk_change']:.3f} | "
-            f"{c['policy_walk_ess_median']:.1f} | {c.get('policy_walk_policy_change', float('nan')):.3f} | "
-            f"{'yes' if c['policy_walk_change'] <= POLICY_WALK_TOL else 'no'} |"
+            f"| {name} | {a.get('state_action', {}).get('alpha', nan):g} | "
+            f"{c.get('maxent_grad_norm', nan):.1e} | "
+            f"{yes[ok.get((name, 'maxent'))]} | {a.get('state', {}).get('alpha', nan):g} | "
+            f"{c.get('maxent_state_grad_norm', nan):.1e} | {yes[ok.get((name, 'maxent-state'))]} | "
+            f"{c.get('policy_walk_max_rhat', nan):.2f} | {c.get('policy_walk_min_ess', nan):.0f} | "
+            f"{c.get('policy_walk_draws', nan):.0f} | {c.get('policy_walk_acceptance', nan):.2f} | "
+            f"{yes[ok.get((name, 'policy-walk'))]} |"
         )
+    lines += [
+        "",
+        "Held-out log-likelihood per alpha (mean ± standard error over folds), seed 0:",
+        "",
+        "| scenario | features | " + " | ".join(f"alpha {a:g}" for a in MAXENT_ALPHAS) + " |",
+        "|---|---|" + "---|" * len(MAXENT_ALPHAS),
+    ]
+    for name in names:
+        for features, sel in alphas.get(name, {}).items():
+            pairs = zip(sel["scores"], sel["standard_errors"], strict=True)
+            cells = " | ".join(f"{m:.4f} ± {e:.4f}" for m, e in pairs)
+            lines.append(f"| {name} | {features} | {cells} |")
     if failed:
         lines += ["", "## Failed jobs", "", *(f"- {line}" for line in failed)]
     lines += ["", "## Every row", "", table]
@@ -439,7 +621,7 @@ def report(
     ]
     with atomic_open(out / f"transfer{sfx}.json", "w") as fh:
         json.dump(stripped, fh, indent=1)
-    summary = summary_text(results, figures="", budget=budget)
+    summary = summary_text(results, figures="", previous=previous, chains=chains)
     with atomic_open(out / f"transfer_summary{sfx}.md", "w") as fh:
         fh.write("# Transfer benchmark: where the centroid wins and loses\n\n" + summary)
 
@@ -481,7 +663,7 @@ def report(
         idx = _index(rows)
         qs = [SLIP_SWEEP[SLIP_SCENARIOS.index(n)] for n in sweep]
         curves = {}
-        for m in ("centroid-opt", "mimic", "bc", "best-case", "maxent", "policy-walk"):
+        for m in ("centroid-opt", "mimic", "bc", "best-case", "maxent", "maxent-state", "policy-walk"):
             ys = [idx[(n, SCENARIOS[n].target_gammas[0], m)] for n in sweep]
             curves[m] = (qs, [y["suboptimality"] for y in ys], [y["suboptimality_se"] for y in ys])
         curves["uniform policy"] = (qs, [1.0] * len(qs))
@@ -580,6 +762,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--seeds must be at least 2 (standard errors over seeds)")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    # The committed results, read before they are replaced: the verdicts that changed are listed.
+    previous = load_previous(out / f"transfer{'_quick' if args.quick else ''}.json")
     t0 = time.perf_counter()
     if args.from_jobs:
         with open(args.from_jobs) as fh:
@@ -587,13 +771,14 @@ def main(argv: list[str] | None = None) -> int:
         results, seconds, failed = saved["results"], saved["seconds"], saved.get("failed", [])
         names = list(dict.fromkeys(r["scenario"] for r in results))
     else:
-        jobs = make_jobs(names, seeds, quick=args.quick)
-        results, failed = run_jobs(jobs, out_jobs=args.out_jobs, **sweep_options(args))
+        results, failed = run_jobs(
+            names, seeds, quick=args.quick, out_jobs=args.out_jobs, **sweep_options(args)
+        )
         seconds = time.perf_counter() - t0
         if args.save_jobs:
             with atomic_open(Path(args.save_jobs), "w") as fh:
                 json.dump({"results": results, "seconds": seconds, "failed": failed}, fh)
-    table = report(results, names, quick=args.quick, failed=failed, out=out)
+    table = report(results, names, quick=args.quick, failed=failed, out=out, previous=previous)
     times = summarize(apply_references(results))
     with atomic_open(out / f"transfer_times{'_quick' if args.quick else ''}.md", "w") as fh:
         fh.write(
@@ -608,7 +793,7 @@ def main(argv: list[str] | None = None) -> int:
             (ROOT / "README.md", "benchmarks/results/"),
             (ROOT / "docs" / "transfer.md", "results/"),  # served by the docs hook
         ):
-            if replace_block(path, summary_text(results, figures=prefix)):
+            if replace_block(path, summary_text(results, figures=prefix, previous=previous)):
                 print(f"updated the transfer summary in {path.name}")
     print(f"wrote {out / ('transfer' + ('_quick' if args.quick else '') + '.md')} and figures")
     return 0

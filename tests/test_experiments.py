@@ -30,9 +30,9 @@ def test_every_registered_method_says_what_it_needs_and_is_its_own_key():
 
 def test_the_diagnostics_a_run_reports_are_the_ones_the_registry_declares():
     sc = get_scenario("opt-reversed").with_options(n_episodes=3)
-    iterative = ["maxent", "policy-walk"]
+    iterative = ["maxent", "maxent-state", "policy-walk"]
     run = run_scenario(sc, seed=0, methods=["centroid-opt", *iterative], n_feasible=0, maxent_iter=4,
-                       policy_walk_samples=20, check_convergence=True)
+                       policy_walk_samples=8, check_convergence=True)
     declared = {d.key for name in iterative for d in METHODS[name].diagnostics}
     assert set(run.diagnostics) == declared
     # The methods without a fit declare nothing and report nothing.
@@ -91,3 +91,54 @@ def test_the_package_names_stay_and_do_not_warn():
     assert set(experiments.__all__) <= set(dir(experiments))
     with pytest.raises(AttributeError, match="no attribute 'nope'"):
         experiments.nope  # noqa: B018
+
+
+def test_rows_carry_the_convergence_verdict_of_their_method():
+    sc = get_scenario("opt-reversed").with_options(n_episodes=3)
+    run = run_scenario(sc, seed=0, methods=["maxent", "maxent-state", "policy-walk", "bc"], n_feasible=0,
+                       policy_walk_samples=8)
+    for r in run.results:
+        method = METHODS[r.method]
+        assert r.converged == (None if method.converged is None else method.converged(run.diagnostics))
+    by = {r.method: r.converged for r in run.results}
+    assert by["bc"] is None and by["maxent"] and by["maxent-state"]
+    assert by["policy-walk"] is False  # 8 draws per chain cannot give an ESS of 400
+    assert run.diagnostics["maxent_grad_norm"] <= 1e-8 and run.diagnostics["policy_walk_max_rhat"] > 1.01
+    table = experiments.markdown_table(experiments.summarize([run]))
+    assert "policy-walk (not converged)" in table and "maxent (not converged)" not in table
+
+
+def _bench():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / "transfer.py"
+    spec = importlib.util.spec_from_file_location("transfer_bench_verdicts", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    return bench
+
+
+def _row(method, sub, seed, converged=None):
+    row = {"method": method, "target_gamma": 0.7, "seed": seed, "suboptimality": sub, "prior_value": 0.0,
+           "prior_uniform": 0.0, "expected_suboptimality": None, "expected_stderr": None,
+           "hypercube_suboptimality": None, "occupancy_l1": 0.0, "violation": 0.0, "seconds": 0.0}
+    return row if converged is None else row | {"converged": converged}
+
+
+def test_the_ranking_counts_only_converged_baselines_and_lists_changed_verdicts():
+    bench = _bench()
+
+    def results(flag):
+        return [{"kind": "run", "scenario": "opt-reversed", "seed": s, "n_episodes": 5, "diagnostics": {},
+                 "results": [_row("centroid-opt", 0.5, s), _row("mimic", 0.6, s),
+                             _row("maxent", 0.1, s, flag), _row("oracle", 0.0, s)]} for s in (0, 1)]
+
+    old, new = results(None), results(False)  # results written before rows had a verdict count
+    assert bench.verdicts(old)[("opt-reversed", 0.7)]["verdict"] == "loss"
+    v = bench.verdicts(new)[("opt-reversed", 0.7)]
+    assert v["verdict"] == "win" and v["best"] == "mimic" and v["dropped"] == ["maxent"]
+    assert bench.verdicts(results(True))[("opt-reversed", 0.7)]["verdict"] == "loss"
+    (change,) = bench.verdict_changes(old, new)
+    assert "loss -> win" in change and "maxent did not converge" in change
+    assert bench.verdict_changes(new, new) == []

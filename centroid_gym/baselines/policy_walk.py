@@ -361,10 +361,10 @@ def policy_walk(
             if t >= burn_in:
                 accepted_after += acc
             if adapting:
-                # Robbins-Monro on log delta_j, steps decaying as n^-0.6.
+                # Robbins-Monro on log delta_j, gains decaying as n^-1/2.
                 n_prop[j] += 1.0
                 log_delta[j] = min(math.log(MAX_STEP), max(math.log(MIN_STEP),
-                                   log_delta[j] + (acc - TARGET_ACCEPTANCE) / n_prop[j] ** 0.6))
+                                   log_delta[j] + 1.5 * (acc - TARGET_ACCEPTANCE) / math.sqrt(n_prop[j])))
                 if t == burn_in - 1:
                     delta = np.exp(log_delta)
             if (t + 1) % REFRESH_STEPS == 0:

@@ -56,11 +56,18 @@ class RunContext:
     target_reward: np.ndarray
     """``(S, A)`` the true reward of the current ``M'`` ("true reward": the oracle only)."""
     maxent_iter: int = 200
-    """Gradient steps of MaxEnt IRL."""
+    """The most L-BFGS iterations of MaxEnt IRL."""
     policy_walk_samples: int = 4000
-    """Recorded samples of PolicyWalk's chain (after a burn-in of half as many)."""
+    """Draws per PolicyWalk chain when the chains run in this process (``posteriors`` not
+    given): 4 chains, one draw per ``S A`` proposals after ``5 S A`` of burn-in."""
     check_convergence: bool = False
-    """Also run the optional convergence checks (PolicyWalk's half-length chain)."""
+    """Kept for compatibility: every iterative method now reports its diagnostics."""
+    maxent_alpha: Mapping[str, float] = field(default_factory=dict)
+    """MaxEnt's prior strength per reward features (``"state_action"``, ``"state"``),
+    chosen by held-out likelihood beforehand; missing: ``DEFAULT_ALPHA``."""
+    posteriors: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    """Per method name: a posterior computed beforehand (PolicyWalk's chains run as jobs:
+    :func:`~centroid_gym.experiments.baseline_jobs.run_policy_walk_chains`)."""
     fitted: dict[str, Any] = field(default_factory=dict)
     """Per method name: what its ``fit`` made (set by :meth:`fit`)."""
     fit_seconds: dict[str, float] = field(default_factory=dict)
@@ -112,6 +119,12 @@ class Method:
     ``context.fitted[name]``; its wall time is added to every row of the method."""
     diagnostics: tuple[Diagnostic, ...] = ()
     """The convergence measures it reports (iterative methods)."""
+    converged: Callable[[Mapping[str, float]], bool] | None = None
+    """Whether one seed's diagnostics pass the method's convergence criterion (``None``:
+    a method with nothing to converge). Rows that fail are reported "not converged" and
+    left out of the ranking."""
+    criterion: str = ""
+    """The convergence criterion, in words (for the reports)."""
 
     def __post_init__(self) -> None:
         unknown = [n for n in self.needs if n not in NEEDS]
@@ -126,12 +139,12 @@ class Method:
 
 @dataclass(frozen=True)
 class FittedReward:
-    """A reward learned once per seed, and the same learned with half the budget."""
+    """A reward learned once per seed."""
 
     reward: np.ndarray
-    """``(S, A)`` the reward after the whole budget."""
-    half: np.ndarray | None
-    """``(S, A)`` after half of it (the convergence check), ``None`` when not run."""
+    """``(S, A)`` the reward."""
+    half: np.ndarray | None = None
+    """``(S, A)`` the same learned with half the budget, when a method checks that way."""
 
 
 # -- the methods ---------------------------------------------------------------------------
@@ -189,98 +202,96 @@ def _best_case(ctx: RunContext, target: TabularMDP, cost: Any, budget: Any) -> n
     ).policy
 
 
-def _maxent_fit(ctx: RunContext) -> FittedReward:
-    """MaxEnt IRL's reward, once per seed. The budget is split in two halves, the second
-    warm-started at the first's reward (the same as one run: the soft solver converges to
-    1e-10 at each step), so the change of the reward over the last half of the steps is
-    measured for free: the convergence check of the table."""
-    from centroid_gym.baselines.maxent import maxent_irl
-    from centroid_gym.planning import ConvergenceWarning
+def _maxent_fit_for(name: str, features: str) -> Callable[[RunContext], FittedReward]:
+    prefix = name.replace("-", "_")
 
-    half = max(1, ctx.maxent_iter // 2)
-    with warnings.catch_warnings():
-        # Not reaching the occupancy tolerance is reported by the diagnostics, not by a warning.
-        warnings.simplefilter("ignore", ConvergenceWarning)
-        first = maxent_irl(ctx.source.mdp, ctx.demos, n_iter=half)
-        second = maxent_irl(ctx.source.mdp, ctx.demos, n_iter=ctx.maxent_iter - half, init=first.reward)
-    scale = max(1e-12, float(np.abs(second.reward).max()))
-    ctx.diagnostics["maxent_change"] = float(np.abs(second.reward - first.reward).max()) / scale
-    ctx.diagnostics["maxent_gap"] = second.occupancy_gap
-    ctx.diagnostics["maxent_steps"] = float(first.n_iter + second.n_iter)
-    return FittedReward(second.reward, first.reward)
+    def fit(ctx: RunContext) -> FittedReward:
+        """MaxEnt IRL's MAP reward, once per seed, with the scenario's chosen alpha."""
+        from centroid_gym.baselines.maxent import DEFAULT_ALPHA, maxent_irl
+        from centroid_gym.experiments.baseline_jobs import MAXENT_GTOL
+        from centroid_gym.planning import ConvergenceWarning
 
+        alpha = float(ctx.maxent_alpha.get(features, DEFAULT_ALPHA))
+        with warnings.catch_warnings():
+            # Stopping short of the tolerance is reported by the diagnostics, not by a warning.
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            res = maxent_irl(ctx.source.mdp, ctx.demos, features=features, alpha=alpha, gtol=MAXENT_GTOL,
+                             max_iter=ctx.maxent_iter, progress=False)
+        ctx.diagnostics[f"{prefix}_grad_norm"] = res.grad_norm
+        ctx.diagnostics[f"{prefix}_alpha"] = alpha
+        ctx.diagnostics[f"{prefix}_iterations"] = float(res.n_iter)
+        ctx.diagnostics[f"{prefix}_gap"] = res.occupancy_gap
+        return FittedReward(res.reward, None)
 
-def _decision_change(
-    ctx: RunContext, key: str, target: TabularMDP, policy: np.ndarray, half: Any, cost: Any, budget: Any
-) -> None:
-    """Record the total-variation distance between the occupancies in ``M'`` of the plan on
-    the final reward and the plan on the half-budget one (worst over targets): 0 when the
-    last half of the budget did not change what the method does in ``M'``."""
-    from centroid_gym.planning import occupancy
-
-    other = _plan(target, half, cost, budget)
-    tv = 0.5 * float(np.abs(occupancy(target, policy) - occupancy(target, other)).sum())
-    ctx.diagnostics[key] = max(ctx.diagnostics.get(key, 0.0), tv)
+    return fit
 
 
-def _maxent(ctx: RunContext, target: TabularMDP, cost: Any, budget: Any) -> np.ndarray:
-    fitted = ctx.fitted["maxent"]
-    pi = _plan(target, fitted.reward, cost, budget)
-    _decision_change(ctx, "maxent_policy_change", target, pi, fitted.half, cost, budget)
-    return pi
+def _maxent_converged(prefix: str) -> Callable[[Mapping[str, float]], bool]:
+    def ok(d: Mapping[str, float]) -> bool:
+        from centroid_gym.experiments.baseline_jobs import MAXENT_GTOL
+
+        g = d.get(f"{prefix}_grad_norm")
+        return g is not None and np.isfinite(g) and g <= MAXENT_GTOL
+
+    return ok
+
+
+def _maxent_plan_for(name: str) -> PlanFn:
+    def run(ctx: RunContext, target: TabularMDP, cost: Any, budget: Any) -> np.ndarray:
+        return _plan(target, ctx.fitted[name].reward, cost, budget)
+
+    return run
 
 
 def _policy_walk_fit(ctx: RunContext) -> FittedReward:
     """PolicyWalk's posterior-mean reward under the hypercube prior, once per seed (it does
-    not depend on the target). A second chain of half the length (same budget of burn-in,
-    its own seed) gives the convergence check: the largest change of the posterior mean
-    between the two, on the prior's scale (the box [-1, 1] has width 2)."""
-    from centroid_gym.baselines.policy_walk import policy_walk
+    not depend on the target): from the chains run beforehand as jobs (``posteriors``),
+    else 4 chains here, one draw per ``S A`` proposals after ``5 S A`` of burn-in."""
+    pre = ctx.posteriors.get("policy-walk")
+    if pre is None:
+        from centroid_gym.baselines.policy_walk import policy_walk_chains
+        from centroid_gym.experiments.baseline_jobs import (
+            POLICY_WALK_CHAINS,
+            POLICY_WALK_ESS_MIN,
+            POLICY_WALK_RHAT_MAX,
+            policy_walk_temperature,
+        )
 
-    sc = ctx.scenario
-    # A deterministic (OPT) expert is modelled by a sharp Boltzmann likelihood.
-    beta = sc.temperature if sc.model != "opt" else 0.1
-    n = ctx.policy_walk_samples
-    res = policy_walk(
-        ctx.source.mdp,
-        ctx.demos,
-        n_samples=n,
-        burn_in=n // 2,
-        temperature=beta,
-        rng=np.random.default_rng([ctx.seed, 2]),
-    )
-    half = None
-    if ctx.check_convergence:
-        half = policy_walk(
-            ctx.source.mdp,
-            ctx.demos,
-            n_samples=max(1, n // 2),
-            burn_in=n // 2,
-            temperature=beta,
-            rng=np.random.default_rng([ctx.seed, 3]),
-        ).reward
-        ctx.diagnostics["policy_walk_change"] = float(np.abs(half - res.reward).max())
-    ctx.diagnostics["policy_walk_ess_median"] = float(np.median(res.ess))
-    ctx.diagnostics["policy_walk_acceptance"] = res.acceptance_rate
-    return FittedReward(res.reward, half)
+        mdp = ctx.source.mdp
+        n = max(4, ctx.policy_walk_samples)
+        res = policy_walk_chains(
+            mdp, ctx.demos, n_chains=POLICY_WALK_CHAINS, seed=ctx.seed, n_draws=n, max_draws=n,
+            burn_in=5 * mdp.n_states * mdp.n_actions, temperature=policy_walk_temperature(ctx.scenario),
+            rhat_max=POLICY_WALK_RHAT_MAX, ess_min=POLICY_WALK_ESS_MIN,
+        )
+        pre = {"reward": res.reward, "max_rhat": res.max_rhat, "min_ess": res.min_ess,
+               "acceptance_rate": res.acceptance_rate, "n_draws": res.n_draws}
+    if "error" in pre:
+        raise RuntimeError(f"PolicyWalk's chains failed: {pre['error']}")
+    ctx.diagnostics["policy_walk_max_rhat"] = float(pre["max_rhat"])
+    ctx.diagnostics["policy_walk_min_ess"] = float(pre["min_ess"])
+    ctx.diagnostics["policy_walk_acceptance"] = float(pre["acceptance_rate"])
+    ctx.diagnostics["policy_walk_draws"] = float(pre["n_draws"])
+    return FittedReward(np.asarray(pre["reward"], dtype=np.float64), None)
+
+
+def _policy_walk_converged(d: Mapping[str, float]) -> bool:
+    from centroid_gym.experiments.baseline_jobs import POLICY_WALK_ESS_MIN, POLICY_WALK_RHAT_MAX
+
+    rhat, ess = d.get("policy_walk_max_rhat"), d.get("policy_walk_min_ess")
+    if rhat is None or ess is None:
+        return False
+    return rhat <= POLICY_WALK_RHAT_MAX and ess >= POLICY_WALK_ESS_MIN
 
 
 def _policy_walk(ctx: RunContext, target: TabularMDP, cost: Any, budget: Any) -> np.ndarray:
-    fitted = ctx.fitted["policy-walk"]
-    pi = _plan(target, fitted.reward, cost, budget)
-    if fitted.half is not None:
-        _decision_change(ctx, "policy_walk_policy_change", target, pi, fitted.half, cost, budget)
-    return pi
+    return _plan(target, ctx.fitted["policy-walk"].reward, cost, budget)
 
 
 def _oracle(ctx: RunContext, target: TabularMDP, cost: Any, budget: Any) -> np.ndarray:
     return _plan(target, ctx.target_reward, cost, budget)
 
 
-_DECISION = (
-    "total-variation distance between the occupancies in M' of the plans on the half-budget and "
-    "the full-budget reward (worst over targets)"
-)
 _DEMOS = ("demonstrations",)
 _DEMOS_M = ("demonstrations", "source model")
 
@@ -296,33 +307,45 @@ _REGISTRY = (
            _DEMOS, _mimic),
     Method("bc", "BC transfer: the demonstrated actions on the support, uniform elsewhere", _DEMOS, _bc),
     Method("best-case", "one random reward of the feasible set, planned in M'", _DEMOS_M, _best_case),
-    Method(
-        "maxent",
-        "MaxEnt IRL (Ziebart), discounted, state-action rewards, planned in M'",
-        _DEMOS_M,
-        _maxent,
-        fit=_maxent_fit,
-        diagnostics=(
-            Diagnostic("maxent_change", "largest change of the reward over the last half of the steps, "
-                       "relative to its largest entry"),
-            Diagnostic("maxent_gap", "final occupancy gap ||d_E - d_pi||_1 in M (0 at the optimum)"),
-            Diagnostic("maxent_steps", "gradient steps taken"),
-            Diagnostic("maxent_policy_change", _DECISION),
-        ),
+    *(
+        Method(
+            name,
+            f"MaxEnt IRL (Ziebart), discounted, {what} rewards: the MAP under a Gaussian prior whose "
+            "strength is chosen by held-out likelihood, by L-BFGS, planned in M'",
+            _DEMOS_M,
+            _maxent_plan_for(name),
+            fit=_maxent_fit_for(name, features),
+            diagnostics=(
+                Diagnostic(f"{prefix}_grad_norm", "sup-norm of the objective's gradient at the end"),
+                Diagnostic(f"{prefix}_alpha", "the prior strength alpha (chosen by held-out likelihood)"),
+                Diagnostic(f"{prefix}_iterations", "L-BFGS iterations"),
+                Diagnostic(f"{prefix}_gap", "final occupancy gap ||d_E - d_pi||_1 in M (not 0 at a MAP)"),
+            ),
+            converged=_maxent_converged(prefix),
+            criterion="gradient sup-norm <= 1e-8 (L-BFGS on the penalised likelihood)",
+        )
+        for name, features, what, prefix in (
+            ("maxent", "state_action", "state-action", "maxent"),
+            ("maxent-state", "state", "state-only", "maxent_state"),
+        )
     ),
     Method(
         "policy-walk",
-        "PolicyWalk: Bayesian IRL's posterior mean under the uniform hypercube prior, planned in M'",
+        "PolicyWalk: Bayesian IRL's posterior mean under the uniform hypercube prior (4 chains), "
+        "planned in M'",
         _DEMOS_M,
         _policy_walk,
         fit=_policy_walk_fit,
         diagnostics=(
-            Diagnostic("policy_walk_change", "largest change of the posterior mean between a chain of "
-                       "half the samples and the full one (the prior box has width 2)"),
-            Diagnostic("policy_walk_ess_median", "median effective sample size of the chain", worst="min"),
-            Diagnostic("policy_walk_acceptance", "acceptance rate of the chain"),
-            Diagnostic("policy_walk_policy_change", _DECISION),
+            Diagnostic("policy_walk_max_rhat", "largest split rank-normalised R-hat over the coordinates "
+                       "of non-terminal states (ArviZ)"),
+            Diagnostic("policy_walk_min_ess", "smallest bulk effective sample size over them (ArviZ)",
+                       worst="min"),
+            Diagnostic("policy_walk_acceptance", "mean acceptance rate of the chains after burn-in"),
+            Diagnostic("policy_walk_draws", "draws per chain"),
         ),
+        converged=_policy_walk_converged,
+        criterion="R-hat <= 1.01 and bulk ESS >= 400 on every coordinate of a non-terminal state",
     ),
     Method("oracle", "plans with the true reward of M' (the reference: 0 suboptimality)",
            ("true reward",), _oracle),

@@ -106,6 +106,9 @@ def summarize(runs: Sequence[ScenarioRun | Mapping[str, Any]]) -> list[dict[str,
             finite = vals[np.isfinite(vals)]
             row[key] = float(finite.mean()) if finite.size else float("nan")
             row[key + "_se"] = float(finite.std(ddof=1) / np.sqrt(finite.size)) if finite.size > 1 else 0.0
+        flags = [r.get("converged") for r in items if r.get("converged") is not None]
+        # A row converged when every seed did; None for a method with nothing to converge.
+        row["converged"] = all(flags) if flags else None
         errs = np.array([r.get("expected_stderr") for r in items], dtype=np.float64)
         row["expected_suboptimality_draws"] = float(errs.mean()) if np.isfinite(errs).all() else float("nan")
         out.append(row)
@@ -142,7 +145,8 @@ def markdown_table(
     head = ["scenario", "gamma'", "method", *(h for _, h in metrics), "seeds", "N"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
-        cells = [str(r["scenario"]), format(r["gamma'"], "g"), str(r["method"])]
+        label = str(r["method"]) + (" (not converged)" if r.get("converged") is False else "")
+        cells = [str(r["scenario"]), format(r["gamma'"], "g"), label]
         for key, _ in metrics:
             cell = _fmt(r[key], r[key + "_se"], 4 if key == "seconds" else 3)
             draws = r.get("expected_suboptimality_draws", float("nan"))

@@ -95,6 +95,9 @@ class MethodResult:
     """Wall time of the method (estimation and planning), excluding the scoring."""
     policy: np.ndarray = field(repr=False, compare=False)
     """``(S, A)`` the method's policy on ``M'``."""
+    converged: bool | None = None
+    """Whether the method's convergence criterion passed on this seed (``None``: a method
+    with nothing to converge)."""
 
 
 @dataclass(frozen=True)
@@ -218,6 +221,8 @@ def run_scenario(
     maxent_iter: int = 200,
     policy_walk_samples: int = 4000,
     check_convergence: bool = False,
+    maxent_alpha: Mapping[str, float] | None = None,
+    posteriors: Mapping[str, Mapping[str, Any]] | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> ScenarioRun:
     """One seed of ``scenario`` end to end.
@@ -240,11 +245,17 @@ def run_scenario(
             given (drawn with this ``seed``), ``>= 2``; ``0`` leaves the normalised prior
             criterion out (``nan``; the exact values are still reported).
         references: precomputed :class:`PriorReference` per target discount (shared by seeds).
-        maxent_iter: gradient steps of MaxEnt IRL.
-        policy_walk_samples: recorded samples of PolicyWalk's chain (after a burn-in of
-            half as many steps).
-        check_convergence: also run PolicyWalk's half-length chain for the convergence
-            check of :attr:`ScenarioRun.diagnostics` (MaxEnt's check is always made).
+        maxent_iter: the most L-BFGS iterations of MaxEnt IRL.
+        policy_walk_samples: draws per PolicyWalk chain when its chains run here (4
+            chains; see :class:`~centroid_gym.experiments.methods.RunContext`).
+        check_convergence: kept for compatibility (every iterative method reports its
+            diagnostics).
+        maxent_alpha: MaxEnt's prior strength per features (``"state_action"``,
+            ``"state"``), e.g. chosen by
+            :func:`~centroid_gym.experiments.baseline_jobs.choose_alphas`; default
+            ``DEFAULT_ALPHA``.
+        posteriors: per method name, a posterior computed beforehand (PolicyWalk's chains
+            run as jobs).
         progress: called with a short label before each step (for progress bars).
 
     Returns:
@@ -295,6 +306,8 @@ def run_scenario(
         maxent_iter=maxent_iter,
         policy_walk_samples=policy_walk_samples,
         check_convergence=check_convergence,
+        maxent_alpha=dict(maxent_alpha or {}),
+        posteriors=dict(posteriors or {}),
     )
     # The hypercube criterion scores every policy under PolicyWalk's posterior mean.
     walk = [m for m in chosen if m.name == "policy-walk"]
@@ -346,6 +359,7 @@ def run_scenario(
                     violation=0.0 if budget is None else constraint_violation(target.mdp, pi, cost, budget),
                     seconds=seconds,
                     policy=pi,
+                    converged=None if method.converged is None else bool(method.converged(ctx.diagnostics)),
                 )
             )
     return ScenarioRun(
@@ -363,6 +377,8 @@ def run_scenario(
 # -- jobs: one plain dict in, one plain dict out (for serial or parallel runners) --------
 #: Fields of :class:`MethodResult` that a job result carries (all but the policy).
 RESULT_FIELDS = tuple(f for f in MethodResult.__dataclass_fields__ if f != "policy")
+#: Fields a job result may lack (results written before they existed).
+_OPTIONAL_FIELDS = ("converged",)
 
 
 def _json_value(x: Any) -> Any:
@@ -393,8 +409,12 @@ def run_job(job: Mapping[str, Any]) -> dict[str, Any]:
             sc, float(job["target_gamma"]), n_draws=int(job["n_draws"]), seed=int(job["seed"])
         )
         return {"kind": "reference", **{k: getattr(ref, k) for k in ref.__dataclass_fields__}}
+    if kind in ("alpha", "chain"):
+        from centroid_gym.experiments.baseline_jobs import alpha_job, chain_job
+
+        return (alpha_job if kind == "alpha" else chain_job)(job)
     if kind != "run":
-        raise ValueError(f"job['kind'] must be 'reference' or 'run', got {kind!r}")
+        raise ValueError(f"job['kind'] must be 'reference', 'alpha', 'chain' or 'run', got {kind!r}")
     run = run_scenario(
         sc,
         seed=int(job["seed"]),
@@ -403,6 +423,8 @@ def run_job(job: Mapping[str, Any]) -> dict[str, Any]:
         maxent_iter=int(job.get("maxent_iter", 200)),
         policy_walk_samples=int(job.get("policy_walk_samples", 4000)),
         check_convergence=True,
+        maxent_alpha=job.get("maxent_alpha"),
+        posteriors=job.get("posteriors"),
     )
     keep = bool(job.get("policies", False))
     rows = []
@@ -464,7 +486,7 @@ def run_from_job(result: Mapping[str, Any]) -> ScenarioRun:
     for row in result["results"]:
         if "policy" not in row:
             raise ValueError("run_from_job needs a job result made with policies=True")
-        fields = {k: row[k] for k in RESULT_FIELDS}
+        fields = {k: row[k] for k in RESULT_FIELDS if k in row or k not in _OPTIONAL_FIELDS}
         rows.append(MethodResult(**fields, policy=np.asarray(row["policy"], dtype=np.float64)))
     return ScenarioRun(
         scenario=sc,
