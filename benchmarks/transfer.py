@@ -86,7 +86,7 @@ QUICK = (
 #: chain that has not converged). Taxi (500 states, 6 actions) gets a smaller chain budget.
 BASELINE_BUDGET = {"maxent_iter": 3000, "policy_walk_samples": 40}
 QUICK_BUDGET = {"maxent_iter": 3000, "policy_walk_samples": 20}
-CHAIN_BUDGET = {"burn_in_sweeps": 5, "draws_per_sweep": 2, "n_draws": 40, "max_draws": 40}
+CHAIN_BUDGET = {"burn_in_sweeps": 4, "draws_per_sweep": 2, "n_draws": 25, "max_draws": 25}
 QUICK_CHAIN_BUDGET = {"burn_in_sweeps": 3, "draws_per_sweep": 2, "n_draws": 20, "max_draws": 20}
 SLOW_CHAINS = {"taxi": {"burn_in_sweeps": 1, "draws_per_sweep": 4, "n_draws": 8, "max_draws": 8}}
 SLOW_BASELINES: dict[str, dict[str, int]] = {}

@@ -38,7 +38,7 @@ __all__ = [
 
 #: The grid of MaxEnt's prior strength, the folds of its cross-validation, its tolerance.
 MAXENT_ALPHAS = (1e-5, 1e-4, 1e-3, 1e-2)
-MAXENT_FOLDS = 5
+MAXENT_FOLDS = 3
 MAXENT_GTOL = 1e-8
 #: Method name -> reward features of the MaxEnt methods.
 MAXENT_FEATURES = {"maxent": "state_action", "maxent-state": "state"}
