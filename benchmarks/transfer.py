@@ -287,6 +287,7 @@ def _convergence(results: list[dict]) -> dict[str, dict[str, float]]:
             continue
         c = conv.setdefault(res["scenario"], {})
         for k, v in res["diagnostics"].items():
+            v = np.inf if v is None else v  # not finite (an R-hat of a stuck chain): the worst
             c[k] = max(c.get(k, -np.inf), v) if "ess" not in k else min(c.get(k, np.inf), v)
     return conv
 

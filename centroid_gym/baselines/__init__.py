@@ -5,7 +5,8 @@ the target MDP (and the reward it planned with, where there is one).
 * :func:`bc_transfer`: the expert's policy played unchanged (appendix ``apx: BC policy``).
 * :func:`best_case`: one arbitrary feasible reward, planned (appendix ``apx: BC policy``).
 * :func:`policy_walk`: Bayesian IRL's posterior mean under the hypercube prior;
-  :func:`policy_walk_chains` runs several chains until R-hat and ESS pass.
+  :func:`policy_walk_chains` runs several chains until R-hat and ESS pass;
+  :func:`value_walk` samples the same posterior in Q-space with NUTS (ValueWalk).
 * :func:`maxent_irl`: maximum (causal) entropy IRL, the MAP under a Gaussian prior whose
   strength :func:`select_alpha` chooses by held-out likelihood.
 """
@@ -22,6 +23,7 @@ from centroid_gym.baselines.policy_walk import (
     policy_walk,
     policy_walk_chains,
 )
+from centroid_gym.baselines.value_walk import ValueWalkResult, value_walk, value_walk_chains
 
 __all__ = [
     "AlphaSelection",
@@ -31,6 +33,7 @@ __all__ = [
     "MimicResult",
     "PolicyWalkChains",
     "PolicyWalkResult",
+    "ValueWalkResult",
     "bc_transfer",
     "best_case",
     "chain_diagnostics",
@@ -42,4 +45,6 @@ __all__ = [
     "policy_walk",
     "policy_walk_chains",
     "select_alpha",
+    "value_walk",
+    "value_walk_chains",
 ]

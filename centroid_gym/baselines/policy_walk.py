@@ -403,18 +403,22 @@ def chain_diagnostics(draws: Any) -> tuple[np.ndarray, np.ndarray]:
     Returns:
         ``(rhat, ess)``, each of ``shape``. A coordinate that is constant in every chain
         gets R-hat 1 and the number of draws as its ESS (ArviZ returns ``nan`` there;
-        such a coordinate has no error to diagnose).
+        such a coordinate has no error to diagnose); one constant within each chain but
+        not across them gets R-hat ``inf`` and ESS 0.
     """
     x = as_float_array(draws, name="draws")
     if x.ndim < 2 or x.shape[1] < 4:
         raise ValueError(f"draws must have shape (n_chains, n_draws >= 4, ...), got {x.shape}")
     shape = x.shape[2:]
     flat = x.reshape(x.shape[0], x.shape[1], -1)
-    rhat = np.asarray(array_stats.rhat(flat, chain_axis=0, draw_axis=1, method="rank"), dtype=np.float64)
-    ess = np.asarray(array_stats.ess(flat, chain_axis=0, draw_axis=1, method="bulk"), dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):  # stuck chains: handled below
+        rhat = np.asarray(array_stats.rhat(flat, chain_axis=0, draw_axis=1, method="rank"), dtype=np.float64)
+        ess = np.asarray(array_stats.ess(flat, chain_axis=0, draw_axis=1, method="bulk"), dtype=np.float64)
     const = np.all(flat == flat[:1, :1], axis=(0, 1))
-    rhat = np.where(const, 1.0, rhat)
-    ess = np.where(const, float(flat.shape[0] * flat.shape[1]), ess)
+    # A coordinate that no chain moved but the chains disagree on has no within-chain
+    # variance: ArviZ gives inf or nan; it is as unconverged as can be (R-hat inf, ESS 0).
+    rhat = np.where(const, 1.0, np.where(np.isnan(rhat), np.inf, rhat))
+    ess = np.where(const, float(flat.shape[0] * flat.shape[1]), np.nan_to_num(ess, nan=0.0))
     return rhat.reshape(shape), ess.reshape(shape)
 
 

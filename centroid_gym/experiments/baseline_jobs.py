@@ -143,8 +143,9 @@ def run_policy_walk_chains(
     and ``draws_per_sweep`` (a sweep is ``S A`` proposals).
 
     Returns, per pair, the summary a ``run`` job takes as ``posteriors["policy-walk"]``:
-    ``reward`` (the pooled mean), ``max_rhat``, ``min_ess``, ``converged``, ``n_draws``,
-    ``n_rounds``, ``acceptance_rate``, or ``error`` when a chain failed.
+    ``reward`` (the pooled mean), ``max_rhat`` (``None`` for infinity), ``min_ess``,
+    ``converged``, ``n_draws``, ``n_rounds``, ``acceptance_rate``, or ``error`` when a chain
+    failed.
     """
     from centroid_gym.baselines.policy_walk import chain_diagnostics
 
@@ -196,9 +197,10 @@ def run_policy_walk_chains(
             if not converged and st["total"] < int(st["budget"]["max_draws"]):
                 nxt.append(key)
                 continue
+            finite = lambda x: x if np.isfinite(x) else None  # noqa: E731  (JSON has no inf)
             out[key] = {
-                "reward": draws.mean(axis=(0, 1)).tolist(), "max_rhat": max_rhat, "min_ess": min_ess,
-                "median_rhat": float(np.median(rhat[live])), "converged": bool(converged),
+                "reward": draws.mean(axis=(0, 1)).tolist(), "max_rhat": finite(max_rhat), "min_ess": min_ess,
+                "median_rhat": finite(float(np.median(rhat[live]))), "converged": bool(converged),
                 "n_draws": st["total"], "n_rounds": st["round"], "thinning": st["thinning"],
                 "acceptance_rate": float(np.mean([o["acceptance_rate"] for o in outs])),
             }

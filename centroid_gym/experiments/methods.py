@@ -57,7 +57,7 @@ class RunContext:
     """``(S, A)`` the true reward of the current ``M'`` ("true reward": the oracle only)."""
     maxent_iter: int = 200
     """The most L-BFGS iterations of MaxEnt IRL."""
-    policy_walk_samples: int = 4000
+    policy_walk_samples: int = 25
     """Draws per PolicyWalk chain when the chains run in this process (``posteriors`` not
     given): 4 chains, one draw per ``S A`` proposals after ``5 S A`` of burn-in."""
     check_convergence: bool = False
@@ -268,7 +268,8 @@ def _policy_walk_fit(ctx: RunContext) -> FittedReward:
                "acceptance_rate": res.acceptance_rate, "n_draws": res.n_draws}
     if "error" in pre:
         raise RuntimeError(f"PolicyWalk's chains failed: {pre['error']}")
-    ctx.diagnostics["policy_walk_max_rhat"] = float(pre["max_rhat"])
+    rhat = pre["max_rhat"]
+    ctx.diagnostics["policy_walk_max_rhat"] = float("inf") if rhat is None else float(rhat)
     ctx.diagnostics["policy_walk_min_ess"] = float(pre["min_ess"])
     ctx.diagnostics["policy_walk_acceptance"] = float(pre["acceptance_rate"])
     ctx.diagnostics["policy_walk_draws"] = float(pre["n_draws"])
