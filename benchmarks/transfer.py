@@ -432,7 +432,7 @@ def summary_text(
     text.append(
         "- **Convergence of the iterative baselines** (their criteria: MaxEnt, the gradient's sup-norm "
         "<= 1e-8 at the MAP under its Gaussian prior, the prior's strength chosen per scenario by "
-        "5-fold held-out likelihood on seed 0's demonstrations over alpha in "
+        f"{MAXENT_FOLDS}-fold held-out likelihood on seed 0's demonstrations over alpha in "
         + ", ".join(f"{a:g}" for a in MAXENT_ALPHAS)
         + f"; PolicyWalk, split rank-normalised R-hat <= 1.01 and bulk ESS >= 400 on every coordinate of "
         f"a non-terminal state over {POLICY_WALK_CHAINS} chains, capped at {chains['burn_in_sweeps']} "
@@ -634,6 +634,7 @@ def report(
         values: dict[str, dict[str, float]] = {}
         errors: dict[str, dict[str, float]] = {}
         broken: set[tuple[str, str]] = set()
+        unconverged: set[tuple[str, str]] = set()
         for r in rows:
             own = f"centroid-{SCENARIOS[r['scenario']].model}"
             estimated = r["method"] in ("centroid-opt", "centroid-mce", "centroid-birl")
@@ -649,13 +650,16 @@ def report(
             errors.setdefault(group, {})[m] = r[key + "_se"]
             if r["violation"] > 1e-9:
                 broken.add((group, m))
+            if r.get("converged") is False:
+                unconverged.add((group, m))
         if values:
             plot_table_heatmap(
                 values,
                 errors,
-                title=f"{label}: 0 = best, 1 = uniform (mean ± s.e. over seeds)",
+                title=f"{label}: 0 = best, 1 = uniform (mean ± s.e. over seeds); n.c. = not converged",
                 path=out / f"{fname}{sfx}.png",
                 broken=broken,
+                unconverged=unconverged,
             )
 
     # The slip sweep: one line per method, x = probability of a sideways move.
@@ -666,7 +670,8 @@ def report(
         curves = {}
         for m in ("centroid-opt", "mimic", "bc", "best-case", "maxent", "maxent-state", "policy-walk"):
             ys = [idx[(n, SCENARIOS[n].target_gammas[0], m)] for n in sweep]
-            curves[m] = (qs, [y["suboptimality"] for y in ys], [y["suboptimality_se"] for y in ys])
+            label = m + (" (not converged)" if any(y.get("converged") is False for y in ys) else "")
+            curves[label] = (qs, [y["suboptimality"] for y in ys], [y["suboptimality_se"] for y in ys])
         curves["uniform policy"] = (qs, [1.0] * len(qs))
         plot_curves(
             curves,
@@ -696,11 +701,13 @@ def plot_table_heatmap(
     title: str,
     path: Path,
     broken: set[tuple[str, str]] = frozenset(),
+    unconverged: set[tuple[str, str]] = frozenset(),
 ) -> None:
     """A scenario x method table drawn as a heatmap with the numbers written in (green = 0,
     the oracle; red = 1.5 and above, worse than random). Many groups read far better this
     way than as a bar chart. Cells in ``broken`` (group, method), policies that break the
-    constraint, are greyed and say so."""
+    constraint, are greyed and say so; cells in ``unconverged`` (a baseline whose
+    diagnostics failed) are hatched and marked "n.c." (not converged)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from matplotlib.patches import Rectangle
@@ -721,6 +728,10 @@ def plot_table_heatmap(
                 if (g, m) in broken:
                     ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, color="0.75"))
                     label += " breaks c."
+                if (g, m) in unconverged:
+                    ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, hatch="///",
+                                           edgecolor="0.35", linewidth=0))
+                    label += " n.c."
                 ax.text(j, i, label, ha="center", va="center", fontsize=7)
     ax.set_xticks(range(len(methods)), methods, fontsize=8, rotation=20, ha="right")
     ax.set_yticks(range(len(groups)), groups, fontsize=8)
