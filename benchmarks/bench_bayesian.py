@@ -118,8 +118,12 @@ def main(argv: list[str] | None = None) -> int:
 
     fig, ax = plt.subplots(figsize=(6, 3))
     names = ["ValueWalk", "PolicyWalk"]
-    ax.bar(names, [vw.min_ess / vw_s, pw.min_ess / pw_s], color=["tab:blue", "tab:orange"])
-    ax.set_ylabel("smallest bulk ESS per second")
+    rates = [vw.min_ess / vw_s, pw.min_ess / pw_s]
+    ax.bar(names, rates, color=["tab:blue", "tab:orange"])
+    for i, v in enumerate(rates):
+        ax.text(i, v, f"{v:.2g}", ha="center", va="bottom")
+    ax.set_yscale("log")
+    ax.set_ylabel("smallest bulk ESS per second (log)")
     ax.set_title("Same posterior (2 states, 2 actions), 4 chains each")
     sfx = "_quick" if args.quick else ""
     save_figure(fig, RESULTS_DIR / f"bayesian{sfx}.png")
