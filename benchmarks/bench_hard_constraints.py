@@ -41,7 +41,8 @@ import centroid_gym as cg
 from centroid_gym.centroids import _reachable_support
 from centroid_gym.experiments import SCENARIOS, make_env
 from centroid_gym.lp import constrained_plan
-from centroid_gym.planning import _safe_states, support
+from centroid_gym.planner import _safe_states
+from centroid_gym.planning import support
 from centroid_gym.plotting import PolicyPanel, plot_policy_panels
 
 #: The authors' setup as the transfer benchmark registers it (target: the forbidden column).

@@ -12,7 +12,7 @@ import scipy.sparse as sp
 import centroid_gym as cg
 import centroid_gym.lp as lp_module
 from centroid_gym.lp import constrained_plan
-from centroid_gym.planning import _safe_states
+from centroid_gym.planner import _safe_states
 
 
 def random_mdp(S: int, A: int, rng: np.random.Generator, *, k: int = 2, gamma: float = 0.85) -> cg.TabularMDP:

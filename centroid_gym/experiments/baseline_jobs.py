@@ -119,10 +119,10 @@ def chain_job(job: Mapping[str, Any]) -> dict[str, Any]:
     from centroid_gym.baselines.policy_walk import chain_segment
 
     sc, source, demos = _data(job["scenario"], int(job["seed"]))
-    out = chain_segment(source.mdp, counts(demos), dict(job["spec"]), seed=int(job["seed"]),
+    out = chain_segment(source.mdp, counts(demos), dict(job["segment"]), seed=int(job["seed"]),
                         temperature=policy_walk_temperature(sc))
     return {"kind": "chain", "scenario": sc.name, "seed": int(job["seed"]),
-            "chain": int(job["spec"]["chain"]), "round": int(job["spec"]["round"]),
+            "chain": int(job["segment"]["chain"]), "round": int(job["segment"]["round"]),
             "draws": np.asarray(out["draws"]).reshape(len(out["draws"]), -1).tolist(),
             "last": np.asarray(out["last"]).tolist(), "step_size": np.asarray(out["step_size"]).tolist(),
             "acceptance_rate": out["acceptance_rate"], "n_replans": out["n_replans"]}
@@ -175,7 +175,7 @@ def run_policy_walk_chains(
                         "burn_in": int(b["burn_in_sweeps"]) * sweep if k == 0 else 0,
                         "init": None if prev is None else prev["last"],
                         "step_size": 0.3 if prev is None else prev["step_size"], "adapt": k == 0}
-                jobs.append({"kind": "chain", "scenario": key[0], "seed": key[1], "spec": spec})
+                jobs.append({"kind": "chain", "scenario": key[0], "seed": key[1], "segment": spec})
         results = map_jobs(jobs)
         nxt = []
         for i, key in enumerate(active):
