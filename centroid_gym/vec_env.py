@@ -31,6 +31,7 @@ float32 in its buffers). This module imports Stable-Baselines3 (and so torch).
 from __future__ import annotations
 
 import math
+from abc import abstractmethod
 from typing import Any
 
 import numpy as np
@@ -67,11 +68,13 @@ class _RewardVecEnv(VecEnvWrapper):
         self._ep_return = np.zeros(self.num_envs)
         self._ep_length = np.zeros(self.num_envs, dtype=np.int64)
 
+    @abstractmethod
     def _remember(self, obs: Any) -> None:
-        raise NotImplementedError
+        """Keep what the next step's rewards need from the observations ``obs``."""
 
+    @abstractmethod
     def _rewards(self, columns: np.ndarray, dones: np.ndarray, infos: list[dict]) -> np.ndarray:
-        raise NotImplementedError
+        """The ``(n_envs,)`` rewards of the step just taken (action columns ``columns``)."""
 
     def reset(self) -> Any:
         """Reset every environment and remember the first observations."""
