@@ -906,6 +906,7 @@ def main(argv: list[str] | None = None) -> int:
         with open(args.from_jobs) as fh:
             saved = json.load(fh)
         results, seconds, failed = saved["results"], saved["seconds"], saved.get("failed", [])
+        backend = saved.get("backend", "unrecorded")  # the run's, not this aggregation's
         add_scenarios([scenario_from_dict(spec, origin=f"{args.from_jobs} ({name})")
                        for name, spec in saved.get("specs", {}).items() if name not in CATALOG])
         names = list(dict.fromkeys(r["scenario"] for r in results))
@@ -914,15 +915,17 @@ def main(argv: list[str] | None = None) -> int:
             names, seeds, quick=args.quick, out_jobs=args.out_jobs, **sweep_options(args)
         )
         seconds = time.perf_counter() - t0
+        backend = args.backend
         if args.save_jobs:
             specs = {n: scenario_to_dict(CATALOG[n]) for n in names if n in FROM_FILES}
-            write_json(Path(args.save_jobs), {"results": results, "seconds": seconds, "failed": failed}
+            write_json(Path(args.save_jobs), {"results": results, "seconds": seconds, "failed": failed,
+                                              "backend": backend}
                        | ({"specs": specs} if specs else {}))
     table = report(results, names, quick=args.quick, failed=failed, out=out, previous=previous)
     times = summarize(apply_references(results))
     write_text(
         out / f"transfer_times{'_quick' if args.quick else ''}.md",
-        f"# Transfer benchmark: wall times\n\n{seconds:.0f} s in all ({args.backend} backend) "
+        f"# Transfer benchmark: wall times\n\n{seconds:.0f} s in all ({backend} backend) "
         "on a shared 2-core machine; per method, mean ± standard error over seeds of its estimation and "
         "planning time (s).\n\n" + markdown_table(times, metrics=("seconds",)),
     )
