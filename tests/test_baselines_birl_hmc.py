@@ -9,7 +9,9 @@ from _mdps import grid
 
 import centroid_gym as cg
 from centroid_gym.baselines._quadrature import posterior_moments
-from centroid_gym.baselines.birl_hmc import _Posterior, birl_hmc, hmc_chain
+import json
+
+from centroid_gym.baselines.birl_hmc import _Posterior, birl_hmc, hmc_segment
 
 
 def two_state_problem() -> cg.TabularMDP:
@@ -75,12 +77,19 @@ def test_the_posterior_mean_matches_exact_quadrature():
 
 
 def test_a_chain_gives_the_same_draws_alone_or_among_others():
+    """Chain 2's two segments run by themselves, its state carried through JSON (as between
+    processes), give the draws it has among three chains extended in two rounds."""
     mdp = grid(2, 3, gamma=0.8)
     N = np.zeros((6, 5))
     N[0, 1] = N[1, 2] = 4.0
-    res = birl_hmc(mdp, N, n_chains=3, n_draws=20, max_draws=20, warmup=30, seed=7, temperature=0.5)
-    alone, _ = hmc_chain(mdp, N, seed=7, chain=2, n_draws=20, warmup=30, temperature=0.5)
-    np.testing.assert_array_equal(alone, res.draws[2])
+    res = birl_hmc(mdp, N, n_chains=3, n_draws=10, max_draws=20, warmup=30, seed=7, temperature=0.5)
+    assert res.n_rounds == 2
+    first = hmc_segment(mdp, N, {"chain": 2, "n_draws": 10, "warmup": 30, "state": None},
+                        seed=7, temperature=0.5)
+    state = json.loads(json.dumps(first["state"]))
+    second = hmc_segment(mdp, N, {"chain": 2, "n_draws": 10, "warmup": 30, "state": state},
+                         seed=7, temperature=0.5)
+    np.testing.assert_array_equal(np.concatenate([first["draws"], second["draws"]]), res.draws[2])
     assert not np.array_equal(res.draws[0], res.draws[2])
 
 

@@ -46,10 +46,7 @@ from centroid_gym.baselines.policy_walk import _check_counts, chain_diagnostics
 from centroid_gym.mdp import TabularMDP
 from centroid_gym.planner import plan
 
-__all__ = ["BirlHmcResult", "birl_hmc", "hmc_chain"]
-
-#: Sherman-Morrison updates of the inverse before it is recomputed (bounds round-off).
-_REFRESH = 400
+__all__ = ["BirlHmcResult", "birl_hmc", "hmc_segment"]
 
 @dataclass(frozen=True)
 class BirlHmcResult:
@@ -90,89 +87,50 @@ class BirlHmcResult:
 class _Posterior:
     """``-log p(u | D)`` of the live states' ``u = artanh(r)`` ``(L, A)`` up to a constant,
     and its gradient; ``Q*(r)`` by policy iteration on an explicit inverse of ``I - gamma
-    P_pi``."""
+    P_pi`` (the compiled kernels of :mod:`centroid_gym.baselines._hmc_kernel`)."""
 
     def __init__(self, mdp: TabularMDP, N: np.ndarray, beta: float) -> None:
+        from centroid_gym.baselines import _hmc_kernel  # numba: imported only when sampling
+
+        self.kernel = _hmc_kernel
         self.live = np.flatnonzero(~mdp.terminal)
         L, A = self.live.size, mdp.n_actions
         self.L, self.A = L, A
         P = mdp.sparse_transitions().tocsr()  # (S A, S)
         rows = (self.live[:, None] * A + np.arange(A)).ravel()
-        self.P = P[rows][:, self.live].tocsr()  # a terminal successor is worth 0
-        self.PT = self.P.T.tocsr()
-        self.N = np.ascontiguousarray(N[self.live])
+        P = P[rows][:, self.live].tocsr()  # a terminal successor is worth 0
+        P.sort_indices()
+        self.csr = (P.indptr.astype(np.int64), P.indices.astype(np.int64), P.data.astype(np.float64))
+        self.N = np.ascontiguousarray(N[self.live], dtype=np.float64)
         self.Ns = self.N.sum(axis=1)
-        self.gamma, self.beta = mdp.gamma, beta
-        self.ar = np.arange(L)
+        self.gamma, self.beta = float(mdp.gamma), float(beta)
         self.pol = np.zeros(L, dtype=np.int64)
+        self.upd = np.zeros(1, dtype=np.int64)  # Sherman-Morrison updates since the last inverse
         self.Winv = np.empty((L, L))
         self._rebuild()
 
-    def _row(self, l: int, a: int) -> tuple[np.ndarray, np.ndarray]:
-        i = l * self.A + a
-        sl = slice(self.P.indptr[i], self.P.indptr[i + 1])
-        return self.P.indices[sl], self.P.data[sl]
-
     def _rebuild(self) -> None:
         """The inverse of ``I - gamma P_pi`` for the current policy, from scratch."""
-        W = np.eye(self.L)
-        sub = self.P[self.ar * self.A + self.pol].toarray()
-        W -= self.gamma * sub
-        self.Winv = np.linalg.inv(W)
-        self.updates = 0
-
-    def _switch(self, l: int, a: int) -> None:
-        """Row ``l`` of ``W`` becomes that of action ``a`` (Sherman-Morrison)."""
-        idx_new, val_new = self._row(l, a)
-        idx_old, val_old = self._row(l, int(self.pol[l]))
-        # W_new = W + e_l v^T with v = -gamma (P[l, a] - P[l, old]).
-        vW = -self.gamma * (val_new @ self.Winv[idx_new] - val_old @ self.Winv[idx_old])  # v^T W^-1
-        u = self.Winv[:, l].copy()  # W^-1 e_l
-        self.Winv -= np.outer(u, vW / (1.0 + vW[l]))
-        self.pol[l] = a
-        self.updates += 1
+        self.kernel.rebuild(self.Winv, self.pol, self.upd, *self.csr, self.gamma)
 
     def q_star(self, r: np.ndarray) -> np.ndarray:
         """``Q*(r)`` ``(L, A)`` (the optimal policy left in ``self.pol``)."""
-        g = self.gamma
-        for _ in range(10 * self.L + 10):  # policy iteration terminates; this only bounds it
-            V = self.Winv @ r[self.ar, self.pol]
-            Q = r + g * (self.P @ V).reshape(self.L, self.A)
-            best = Q.argmax(axis=1)
-            # Keep the current action where it ties the best (no flip-flop on round-off).
-            tol = 1e-12 * (1.0 + float(np.abs(Q).max()))
-            changed = np.flatnonzero(Q[self.ar, best] > Q[self.ar, self.pol] + tol)
-            if changed.size == 0:
-                return Q
-            if changed.size > self.L // 4 or self.updates + changed.size > _REFRESH:
-                self.pol[changed] = best[changed]
-                self._rebuild()
-            else:
-                for l in changed:
-                    self._switch(int(l), int(best[l]))
-        raise RuntimeError("policy iteration did not terminate (a bug)")
+        r = np.ascontiguousarray(r, dtype=np.float64)
+        return self.kernel.q_star(r, self.Winv, self.pol, self.upd, *self.csr, self.gamma)
 
     def __call__(self, u: np.ndarray, *, value: bool = True) -> tuple[float, np.ndarray]:
         """``(U, dU/du)`` at ``r = tanh(u)``: minus the log posterior of ``u`` and its
         gradient (``U`` is ``nan`` unless ``value``: a leapfrog step needs only the gradient)."""
-        g, b = self.gamma, self.beta
-        r = np.tanh(u)
-        Q = self.q_star(r)
-        z = Q / b
-        m = z[self.ar, self.pol]  # the row maximum: the optimal action's
-        ez = np.exp(z - m[:, None])
-        se = ez.sum(axis=1)
-        grad = (self.N - (self.Ns / se)[:, None] * ez) / b  # d loglik / dQ
-        # Through V = W^-1 r_pi: d loglik / d r_pi = W^-T (gamma P^T g_Q).
-        grad[self.ar, self.pol] += (g * (self.PT @ grad.ravel())) @ self.Winv
-        # dr/du = 1 - r^2, and log((1 - tanh(u)^2) / 2) has the derivative -2 tanh(u).
-        grad = grad * (1.0 - r * r) - 2.0 * r
-        if not value:
-            return math.nan, -grad
-        loglik = float((self.N * z).sum() - self.Ns @ (m + np.log(se)))
-        a = np.abs(u)  # log(1 - tanh(u)^2) = -2 log cosh(u), without overflow
-        logprior = float((-2.0 * (a + np.log1p(np.exp(-2.0 * a)) - math.log(2.0))).sum())
-        return -(loglik + logprior), -grad
+        u = np.ascontiguousarray(u, dtype=np.float64)
+        return self.kernel.potential(u, value, self.Winv, self.pol, self.upd, *self.csr, self.N, self.Ns,
+                                     self.gamma, self.beta)
+
+    def trajectory(self, u: np.ndarray, p: np.ndarray, G: np.ndarray, eps: float, n: int,
+                   minv: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """``n`` leapfrog steps: the end point ``(u, p, G, U)`` (``U`` infinite if the
+        gradient stopped being finite)."""
+        return self.kernel.trajectory(u, p, G, eps, n, minv, self.Winv, self.pol, self.upd, *self.csr,
+                                      self.N, self.Ns, self.gamma, self.beta)
 
 
 def _windows(warmup: int) -> tuple[int, list[int]]:
@@ -192,23 +150,39 @@ def _windows(warmup: int) -> tuple[int, list[int]]:
 
 
 class _Chain:
-    """One HMC chain; :meth:`run` continues it (warm-up first), so a chain can be extended."""
+    """One HMC chain; :meth:`run` continues it (warm-up first), and :meth:`state` /
+    ``state=`` carry it from one segment (process, machine) to the next."""
 
     def __init__(self, post: _Posterior, *, seed: int, chain: int, warmup: int, path_length: float,
-                 target_accept: float, max_steps: int) -> None:
+                 target_accept: float, max_steps: int, state: dict | None = None) -> None:
         self.post = post
-        self.rng = np.random.default_rng([seed, chain])
-        # Over-dispersed starts: uniform on most of the box.
-        self.u = np.arctanh(self.rng.uniform(-0.9, 0.9, (post.L, post.A)))
-        self.U, self.G = post(self.u)
-        self.minv = np.ones_like(self.u)  # inverse mass: the variance estimate of u
-        self.step = 0.1
         self.warmup, self.path, self.delta, self.max_steps = warmup, path_length, target_accept, max_steps
-        self.done_warmup = 0
-        self.accept_sum = 0.0
-        self.n_after = 0
-        self.divergent = 0
-        self.leapfrogs = 0
+        self.rng = np.random.default_rng([seed, chain])
+        if state is None:
+            # Over-dispersed starts: uniform on most of the box.
+            self.u = np.arctanh(self.rng.uniform(-0.9, 0.9, (post.L, post.A)))
+            self.minv = np.ones_like(self.u)  # inverse mass: the variance estimate of u
+            self.step = 0.1
+            self.done_warmup = 0
+            self.accept_sum, self.n_after, self.divergent, self.leapfrogs = 0.0, 0, 0, 0
+        else:
+            self.rng.bit_generator.state = state["rng"]
+            self.u = np.asarray(state["u"], dtype=np.float64).reshape(post.L, post.A)
+            self.minv = np.asarray(state["minv"], dtype=np.float64).reshape(post.L, post.A)
+            self.step = float(state["step"])
+            self.done_warmup = int(state["done_warmup"])
+            self.accept_sum, self.n_after = float(state["accept_sum"]), int(state["n_after"])
+            self.divergent, self.leapfrogs = int(state["divergent"]), int(state["leapfrogs"])
+            post.pol[:] = np.asarray(state["policy"], dtype=np.int64)  # Q* starts from it
+            post._rebuild()
+        self.U, self.G = post(self.u)
+
+    def state(self) -> dict:
+        """Everything a later segment needs to continue this chain (JSON-ready)."""
+        return {"rng": self.rng.bit_generator.state, "u": self.u.tolist(), "minv": self.minv.tolist(),
+                "step": self.step, "done_warmup": self.done_warmup, "accept_sum": self.accept_sum,
+                "n_after": self.n_after, "divergent": self.divergent, "leapfrogs": self.leapfrogs,
+                "policy": self.post.pol.tolist()}
 
     def _transition(self) -> float:
         post, rng, minv = self.post, self.rng, self.minv
@@ -219,17 +193,7 @@ class _Chain:
         # well the chains agree.
         eps = self.step * rng.uniform(0.9, 1.1)
         n = int(min(self.max_steps, max(1, math.ceil(self.path * rng.uniform(0.5, 1.5) / eps))))
-        u, G = self.u, self.G
-        p = p - 0.5 * eps * G
-        for k in range(n):
-            u = u + eps * minv * p
-            U, G = post(u, value=k == n - 1)
-            if not np.isfinite(G).all():
-                U = math.inf
-                break
-            if k < n - 1:
-                p = p - eps * G
-        p = p - 0.5 * eps * G
+        u, p, G, U = post.trajectory(self.u, p, self.G, eps, n, minv)
         self.leapfrogs += n
         H1 = U + 0.5 * float((p * p * minv).sum()) if math.isfinite(U) else math.inf
         dH = H0 - H1
@@ -277,29 +241,32 @@ class _Chain:
         self.done_warmup = self.warmup
 
 
-def hmc_chain(
+def hmc_segment(
     source: TabularMDP,
     counts_: np.ndarray,
+    spec: dict,
     *,
     seed: int,
-    chain: int,
-    n_draws: int,
-    warmup: int,
     temperature: float,
     path_length: float = 2.5,
     target_accept: float = 0.8,
     max_steps: int = 256,
-) -> tuple[np.ndarray, dict[str, float]]:
-    """One chain of :func:`birl_hmc` by itself, a pure function of its arguments (the same
-    draws whatever process runs it): ``(draws (n_draws, S, A), stats)``."""
+) -> dict:
+    """One segment of one chain of :func:`birl_hmc`, a pure function of its arguments
+    (the same draws whatever process runs it): ``spec = {"chain": c, "n_draws": n,
+    "warmup": w, "state": None or the last segment's "state"}``. A new chain (``state``
+    ``None``) warms up first. Returns ``draws (n, S, A)``, ``state`` (JSON-ready),
+    ``acceptance_rate`` (mean over the chain's draws so far), ``step_size``,
+    ``n_divergent`` and ``leapfrogs`` (both counted over the whole chain)."""
     post = _Posterior(source, counts_, temperature)
-    ch = _Chain(post, seed=seed, chain=chain, warmup=warmup, path_length=path_length,
-                target_accept=target_accept, max_steps=max_steps)
-    live = ch.run(n_draws)
-    out = np.zeros((n_draws, source.n_states, source.n_actions))
-    out[:, post.live] = live
-    return out, {"acceptance_rate": ch.accept_sum / max(1, ch.n_after), "step_size": ch.step,
-                 "n_divergent": ch.divergent, "leapfrogs": ch.leapfrogs}
+    ch = _Chain(post, seed=seed, chain=int(spec["chain"]), warmup=int(spec["warmup"]),
+                path_length=path_length, target_accept=target_accept, max_steps=max_steps,
+                state=spec.get("state"))
+    n = int(spec["n_draws"])
+    out = np.zeros((n, source.n_states, source.n_actions))
+    out[:, post.live] = ch.run(n)
+    return {"draws": out, "state": ch.state(), "acceptance_rate": ch.accept_sum / max(1, ch.n_after),
+            "step_size": ch.step, "n_divergent": ch.divergent, "leapfrogs": ch.leapfrogs}
 
 
 def birl_hmc(
@@ -319,6 +286,7 @@ def birl_hmc(
     target: TabularMDP | None = None,
     cost: Any = None,
     budget: float | None = None,
+    map_segments: Any = None,
 ) -> BirlHmcResult:
     """The posterior-mean reward of Bayesian IRL (hypercube prior, Boltzmann likelihood)
     by HMC, with ``n_chains`` chains extended until ArviZ's split R-hat is at most
@@ -339,6 +307,10 @@ def birl_hmc(
         rhat_max, ess_min: the convergence criterion.
         target, cost, budget: the MDP to plan the mean reward in (default ``source``),
             and an optional cost constraint there.
+        map_segments: ``callable(list of specs) -> list of results`` running
+            :func:`hmc_segment` on each spec (default: one after the other in this
+            process; a runner may send them to other processes or machines, the draws are
+            the same).
 
     Returns:
         :class:`BirlHmcResult`.
@@ -360,23 +332,24 @@ def birl_hmc(
     rhat_max = check_positive(rhat_max, name="rhat_max")
     ess_min = check_positive(ess_min, name="ess_min")
     S, A = source.n_states, source.n_actions
+    if map_segments is None:
+        def map_segments(specs: list[dict]) -> list[dict]:
+            return [hmc_segment(source, N, sp, seed=seed, temperature=beta, path_length=path_length,
+                                target_accept=target_accept) for sp in specs]
+
     t0 = time.perf_counter()
-    chains = [
-        _Chain(_Posterior(source, N, beta), seed=seed, chain=c, warmup=warmup, path_length=path_length,
-               target_accept=target_accept, max_steps=256)
-        for c in range(n_chains)
-    ]
     live = np.repeat(~source.terminal[:, None], A, axis=1)
-    parts: list[list[np.ndarray]] = [[] for _ in chains]
+    parts: list[list[np.ndarray]] = [[] for _ in range(n_chains)]
+    outs: list[dict] = [{"state": None}] * n_chains
     total, rounds = 0, 0
     while True:
-        for c, ch in enumerate(chains):
-            parts[c].append(ch.run(n_draws))
+        outs = map_segments([{"chain": c, "n_draws": n_draws, "warmup": warmup, "state": o["state"]}
+                             for c, o in enumerate(outs)])
+        for c, o in enumerate(outs):
+            parts[c].append(np.asarray(o["draws"], dtype=np.float64).reshape(-1, S, A))
         total += n_draws
         rounds += 1
-        draws = np.zeros((n_chains, total, S, A))
-        for c in range(n_chains):
-            draws[c][:, chains[c].post.live] = np.concatenate(parts[c])
+        draws = np.stack([np.concatenate(p) for p in parts])
         rhat, ess = chain_diagnostics(draws)
         max_rhat = float(rhat[live].max()) if live.any() else 1.0
         min_ess = float(ess[live].min()) if live.any() else float(n_chains * total)
@@ -395,9 +368,9 @@ def birl_hmc(
         converged=bool(converged),
         n_draws=total,
         n_rounds=rounds,
-        acceptance_rate=float(np.mean([ch.accept_sum / max(1, ch.n_after) for ch in chains])),
-        step_size=float(np.mean([ch.step for ch in chains])),
-        n_divergent=int(sum(ch.divergent for ch in chains)),
-        gradient_evaluations=int(sum(ch.leapfrogs for ch in chains)),
+        acceptance_rate=float(np.mean([o["acceptance_rate"] for o in outs])),
+        step_size=float(np.mean([o["step_size"] for o in outs])),
+        n_divergent=int(sum(o["n_divergent"] for o in outs)),
+        gradient_evaluations=int(sum(o["leapfrogs"] for o in outs)),
         seconds=time.perf_counter() - t0,
     )
