@@ -23,6 +23,12 @@ state turns into (or out of) a self-loop (a wall bump, a "stay" action). On the
 benchmark's grids the trajectories cross such jumps all the time: the acceptance fell to
 ``1 - gamma`` per jump and the adapted step to zero.
 
+**The cost.** A leapfrog step touches a few hundred numbers a few times, so numpy's
+per-call overhead dominated it; the potential, ``Q*`` and the whole trajectory are
+compiled (:mod:`centroid_gym.baselines._hmc_kernel`, numba; about 60 us a step on a
+10x10 grid, 15 on CliffWalking). The first call in a fresh environment compiles them
+(about 25 s, then cached on disk).
+
 **The sampler.** HMC with a diagonal mass matrix (the inverse of the variance of ``u`` in
 Stan's doubling warm-up windows), the leapfrog step adapted by dual averaging (Hoffman
 and Gelman 2014) towards an acceptance of ``target_accept`` and jittered by +-10 %, and a
@@ -249,7 +255,7 @@ def hmc_segment(
     seed: int,
     temperature: float,
     path_length: float = 2.5,
-    target_accept: float = 0.8,
+    target_accept: float = 0.65,
     max_steps: int = 256,
 ) -> dict:
     """One segment of one chain of :func:`birl_hmc`, a pure function of its arguments
@@ -280,7 +286,7 @@ def birl_hmc(
     seed: int = 0,
     temperature: float = 1.0,
     path_length: float = 2.5,
-    target_accept: float = 0.8,
+    target_accept: float = 0.65,
     rhat_max: float = 1.01,
     ess_min: float = 400.0,
     target: TabularMDP | None = None,
