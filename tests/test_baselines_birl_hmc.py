@@ -3,14 +3,14 @@ exact quadrature, and chains that do not depend on their company."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from _mdps import grid
 
 import centroid_gym as cg
 from centroid_gym.baselines._quadrature import posterior_moments
-import json
-
 from centroid_gym.baselines.birl_hmc import _Posterior, birl_hmc, hmc_segment
 
 
