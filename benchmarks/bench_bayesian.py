@@ -162,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
         print(one)
         names = SCENARIOS[:1] if args.quick else SCENARIOS
         hmc_budget = ({"warmup": 100, "n_draws": 100, "max_draws": 100} if args.quick
-                      else {"warmup": 150, "n_draws": 250, "max_draws": 1000})
+                      else {"warmup": 300, "n_draws": 500, "max_draws": 4000})
         pw_budget = ({"burn_in_sweeps": 2, "n_draws": 20} if args.quick
                      else {"burn_in_sweeps": 20, "n_draws": 200})
         two, points = part_two(names, hmc_budget=hmc_budget, pw_budget=pw_budget)
