@@ -2,7 +2,7 @@
 HMC in reward space (``birl_hmc``) and ValueWalk (NUTS in Q-space), against exact
 quadrature on a 2-state problem, then PolicyWalk and HMC on the benchmark's scenarios.
 
-    .venv/bin/python benchmarks/bench_bayesian.py           # full: about 10 minutes
+    .venv/bin/python benchmarks/bench_bayesian.py           # full: about 7 minutes
     .venv/bin/python benchmarks/bench_bayesian.py --quick   # about 2 minutes
 
 Part 1, 2 states and 2 actions (action 0 stays, action 1 switches), gamma 0.7, counts
@@ -190,7 +190,7 @@ def figure(rates: list, points: list, names: list) -> object:
     vals = [v for _, v in rates]
     ax1.bar(labels, vals, color=["tab:orange", "tab:green", "tab:blue"])
     for i, v in enumerate(vals):
-        ax1.text(i, v * 1.1, f"{v:.3g}", ha="center", va="bottom")
+        ax1.text(i, v * 1.1, f"{v:.0f}" if v >= 100 else f"{v:.3g}", ha="center", va="bottom")
     ax1.set_yscale("log")
     ax1.set_ylim(top=max(vals) * 8)
     ax1.set_ylabel("smallest bulk ESS per second (log)")
