@@ -66,13 +66,15 @@ from centroid_gym.experiments import (
     summarize,
 )
 from centroid_gym.experiments.baseline_jobs import (
+    HMC_CHAINS,
+    HMC_ESS_MIN,
+    HMC_RHAT_MAX,
     MAXENT_ALPHAS,
     MAXENT_FEATURES,
     MAXENT_FOLDS,
-    POLICY_WALK_CHAINS,
     alpha_jobs,
     choose_alphas,
-    run_policy_walk_chains,
+    run_hmc_chains,
 )
 from centroid_gym.experiments.sweep import add_sweep_arguments, run_sweep, sweep_options
 from centroid_gym.plotting import contrast_text_color, plot_curves
@@ -91,16 +93,21 @@ QUICK = (
     "cliff-slip-0.20",
     "cliff-slip-0.67",
 )
-#: Budgets of the slow baselines: the most L-BFGS iterations of MaxEnt, and PolicyWalk's
-#: chains (4 per seed): burn-in sweeps (a sweep is S A single-coordinate proposals), draws
-#: per sweep, draws per chain in the first round and the cap (each later round doubles a
-#: chain that has not converged). Taxi (500 states, 6 actions) gets a smaller chain budget.
-BASELINE_BUDGET = {"maxent_iter": 3000, "policy_walk_samples": 40}
-QUICK_BUDGET = {"maxent_iter": 3000, "policy_walk_samples": 20}
-CHAIN_BUDGET = {"burn_in_sweeps": 4, "draws_per_sweep": 2, "n_draws": 25, "max_draws": 25}
-QUICK_CHAIN_BUDGET = {"burn_in_sweeps": 3, "draws_per_sweep": 2, "n_draws": 20, "max_draws": 20}
-SLOW_CHAINS = {"taxi": {"burn_in_sweeps": 1, "draws_per_sweep": 4, "n_draws": 8, "max_draws": 8}}
+#: Budgets of the slow baselines. MaxEnt: the most L-BFGS iterations. Bayesian IRL by HMC
+#: (``birl-hmc``, 4 chains per posterior): warm-up transitions per chain (step size and mass
+#: matrix adapted), draws per chain in the first round, and the cap on draws per chain
+#: (each later round adds ``n_draws`` to the chains of a posterior that has not converged).
+#: ``SLOW_HMC`` replaces the budget of a scenario by name (Taxi: 500 states, 6 actions).
+BASELINE_BUDGET = {"maxent_iter": 3000}
+QUICK_BUDGET = {"maxent_iter": 3000}
+HMC_BUDGET = {"warmup": 300, "n_draws": 500, "max_draws": 4000}
+QUICK_HMC_BUDGET = {"warmup": 100, "n_draws": 100, "max_draws": 100}
+SLOW_HMC: dict[str, dict[str, int]] = {}
 SLOW_BASELINES: dict[str, dict[str, int]] = {}
+#: Registered methods the benchmark does not run (PolicyWalk samples the same posterior as
+#: birl-hmc and does not converge within any budget here: benchmarks/bench_bayesian.py
+#: compares the two).
+LEFT_OUT = ("policy-walk",)
 #: Taxi's OPT draws need one 500x500 determinant per draw (the prior's k_pi): fewer of them.
 SLOW_DRAWS = {"taxi": {"n_draws": 500, "max_draws": 500}}
 #: Draws of the expected optimal value: at least MIN, more (blocks of 500) until its
@@ -108,9 +115,9 @@ SLOW_DRAWS = {"taxi": {"n_draws": 500, "max_draws": 500}}
 DRAWS = {"n_draws": 1000, "max_draws": 10_000, "rel_stderr": 0.002}
 QUICK_DRAWS = {"n_draws": 300, "max_draws": 1000, "rel_stderr": 0.01}
 #: Methods of the summary table, in order; "centroid" is the scenario's own model, estimated.
-SUMMARY = ("centroid", "centroid-exact", "mimic", "bc", "best-case", "maxent", "maxent-state", "policy-walk")
+SUMMARY = ("centroid", "centroid-exact", "mimic", "bc", "best-case", "maxent", "maxent-state", "birl-hmc")
 #: Methods with a convergence criterion (their rows count only when it passes).
-ITERATIVE = ("maxent", "maxent-state", "policy-walk")
+ITERATIVE = ("maxent", "maxent-state", "birl-hmc")
 #: Methods drawn in the policy panels.
 PANELS = {
     "authors-opt": ("centroid", "centroid-exact", "mimic", "bc", "best-case"),
@@ -162,6 +169,11 @@ def _sha256(path: str) -> str:
     return digest.hexdigest()
 
 
+def _runs_hmc(name: str) -> bool:
+    """Whether the run jobs of ``name`` run ``birl-hmc`` (so need its chains)."""
+    return any(m.name == "birl-hmc" for m in scenario_methods(CATALOG[name]))
+
+
 def _panel_methods(name: str) -> tuple[str, ...]:
     """The methods drawn in the panels of ``name``: those of :data:`PANELS` that it ran."""
     sc = CATALOG[name]
@@ -182,8 +194,8 @@ def make_jobs(names: Sequence[str], seeds: Sequence[int], *, quick: bool) -> lis
                 {"kind": "reference", "scenario": name, "target_gamma": g, "seed": 0, **draws, **extra,
                  **_spec(name)}
             )
-    # Built-in scenarios only: a file's scenario runs MaxEnt at DEFAULT_ALPHA and PolicyWalk's
-    # chains inside its run jobs (the fold and chain jobs name their scenario, not carry it).
+    # Built-in scenarios only: a file's scenario runs MaxEnt at DEFAULT_ALPHA and HMC's chains
+    # inside its run jobs (the fold and chain jobs name their scenario, not carry it).
     return jobs + alpha_jobs([n for n in names if n not in FROM_FILES], seed=seeds[0])
 
 
@@ -195,20 +207,33 @@ def run_jobs_for(
     *,
     quick: bool,
 ) -> list[dict[str, Any]]:
-    """The last stage: one run per (scenario, seed), with MaxEnt's chosen alphas and
-    PolicyWalk's posterior from its chain jobs."""
+    """The last stage: one run per (scenario, seed), with MaxEnt's chosen alphas and HMC's
+    posterior from its chain jobs (a scenario without one, from a file, runs HMC's chains
+    inside its run jobs at :func:`hmc_budget`). A scenario that does not choose its own
+    methods runs every registered one but :data:`LEFT_OUT`."""
     jobs = []
     for name in names:
         budget = (QUICK_BUDGET if quick else BASELINE_BUDGET) | SLOW_BASELINES.get(name, {})
         chosen = {f: a["alpha"] for f, a in alphas.get(name, {}).items()}
+        methods = {}
+        if CATALOG[name].methods is None:
+            methods = {"methods": [m.name for m in scenario_methods(CATALOG[name]) if m.name not in LEFT_OUT]}
         for seed in seeds:
             keep = seed == seeds[0] and CATALOG[name].grid is not None
             job = {"kind": "run", "scenario": name, "seed": seed, "policies": keep, **budget,
-                   "maxent_alpha": chosen, **_spec(name)}
+                   "maxent_alpha": chosen, **methods, **_spec(name)}
             if (name, seed) in posteriors:
-                job["posteriors"] = {"policy-walk": posteriors[(name, seed)]}
+                job["posteriors"] = {"birl-hmc": posteriors[(name, seed)]}
+            else:
+                job["hmc_budget"] = hmc_budget(name, quick=quick)
             jobs.append(job)
     return jobs
+
+
+def hmc_budget(name: str, *, quick: bool) -> dict[str, int]:
+    """HMC's budget for scenario ``name``: :data:`QUICK_HMC_BUDGET` with ``--quick``, else
+    :data:`HMC_BUDGET` or its :data:`SLOW_HMC` entry."""
+    return dict(QUICK_HMC_BUDGET) if quick else dict(SLOW_HMC.get(name, HMC_BUDGET))
 
 
 def _records(
@@ -234,7 +259,7 @@ def run_jobs(
     **sweep: Any,
 ) -> tuple[list[dict], list[str]]:
     """Every stage through :func:`centroid_gym.run_sweep`: the references and MaxEnt's folds,
-    then PolicyWalk's chains round by round, then the runs. Returns the results that
+    then HMC's chains round by round (one set per distinct posterior), then the runs. Returns the results that
     finished (references, folds and runs; the chains' draws are summarised into the
     runs' diagnostics), in job order, and one line per failed job. A ``run`` job whose
     scenario's reference failed cannot be normalised and is reported with it."""
@@ -242,11 +267,9 @@ def run_jobs(
     records = functools.partial(_records, failed=failed, out_jobs=out_jobs, planner=planner, **sweep)
     first = [r for r in records(make_jobs(names, seeds, quick=quick)) if r]
     alphas = choose_alphas(first)
-    chain_budget = QUICK_CHAIN_BUDGET if quick else CHAIN_BUDGET
-    posteriors = run_policy_walk_chains(
-        [(n, s) for n in names if n not in FROM_FILES for s in seeds],
-        records,
-        budget=lambda name: chain_budget | ({} if quick else SLOW_CHAINS.get(name, {})),
+    bayes = [n for n in names if n not in FROM_FILES and _runs_hmc(n)]
+    posteriors = run_hmc_chains(
+        [(n, s) for n in bayes for s in seeds], records, budget=lambda name: hmc_budget(name, quick=quick)
     )
     runs = records(run_jobs_for(names, seeds, alphas, posteriors, quick=quick))
     results = first + [r for r in runs if r]
@@ -348,9 +371,10 @@ def _failure_reasons(results: list[dict], method: str, names: Sequence[str]) -> 
     out = []
     for n in names:
         c = conv.get(n, {})
-        if method == "policy-walk":
-            out.append(f"{n} (R-hat {c.get('policy_walk_max_rhat', float('nan')):.2f}, "
-                       f"ESS {c.get('policy_walk_min_ess', float('nan')):.0f})")
+        if method in ("birl-hmc", "policy-walk"):
+            prefix = method.replace("-", "_")
+            out.append(f"{n} (R-hat {c.get(prefix + '_max_rhat', float('nan')):.2f}, "
+                       f"ESS {c.get(prefix + '_min_ess', float('nan')):.0f})")
         else:
             key = method.replace("-", "_") + "_grad_norm"
             out.append(f"{n} (gradient {c.get(key, float('nan')):.1e})")
@@ -380,7 +404,7 @@ def summary_text(
     """The summary table and the prose "where the centroid wins and loses", from the numbers.
     ``figures``: the relative path prefix of the figures (for links); ``previous``: the
     results of the last committed run, to list the rows whose verdict changed."""
-    chains = CHAIN_BUDGET if chains is None else chains
+    chains = HMC_BUDGET if chains is None else chains
     rows = summarize(apply_references(results))
     alphas = choose_alphas(results)
     ver = verdicts(results)
@@ -519,10 +543,10 @@ def summary_text(
         "<= 1e-8 at the MAP under its Gaussian prior, the prior's strength chosen per scenario by "
         f"{MAXENT_FOLDS}-fold held-out likelihood on seed 0's demonstrations over alpha in "
         + ", ".join(f"{a:g}" for a in MAXENT_ALPHAS)
-        + f"; PolicyWalk, split rank-normalised R-hat <= 1.01 and bulk ESS >= 400 on every coordinate of "
-        f"a non-terminal state over {POLICY_WALK_CHAINS} chains, capped at {chains['burn_in_sweeps']} "
-        f"sweeps of burn-in and {chains['max_draws']} draws per chain, {chains['draws_per_sweep']} per "
-        "sweep of S A proposals): "
+        + f"; Bayesian IRL by HMC (birl-hmc), split rank-normalised R-hat <= {HMC_RHAT_MAX:g} and bulk ESS "
+        f">= {HMC_ESS_MIN:g} on every coordinate of a non-terminal state over {HMC_CHAINS} chains, after "
+        f"{chains['warmup']} warm-up transitions, {chains['n_draws']} draws per chain per round, capped at "
+        f"{chains['max_draws']} draws per chain): "
         + "; ".join(conv_lines)
         + ". Rows that did not converge are marked in the tables and left out of the wins, ties and "
         "losses above."
@@ -604,7 +628,8 @@ def report(
     refs = [r for r in results if r["kind"] == "reference"]
     conv = _convergence(results)
     budget = QUICK_BUDGET if quick else BASELINE_BUDGET
-    chains = QUICK_CHAIN_BUDGET if quick else CHAIN_BUDGET
+    chains = QUICK_HMC_BUDGET if quick else HMC_BUDGET
+    slow = {n: SLOW_HMC[n] for n in names if n in SLOW_HMC and not quick}
     draws = QUICK_DRAWS if quick else DRAWS
     lines = [
         "# Transfer benchmark" + (" (quick run)" if quick else ""),
@@ -623,19 +648,21 @@ def report(
         "their order). No method reaches 0 unless one policy is optimal for every reward of the "
         "set; `centroid-exact` (the closed form for the known expert) is the best possible "
         "for OPT experts and for MCE/BIRL experts whose support is every state. "
-        "*E subopt. (hypercube)*: under PolicyWalk's posterior mean with the uniform "
-        "hypercube prior (PolicyWalk is 0 by construction). *L1 to d_E*: occupancy distance to "
-        "the expert's (MIMIC's criterion). *violation*: expected cost above the budget. *time*: "
-        "the method's wall time (MaxEnt and PolicyWalk run once per seed; their time is repeated "
-        "on each discount's row).",
+        "*E subopt. (hypercube)*: under the posterior mean of Bayesian IRL with the uniform "
+        "hypercube prior, as HMC estimates it (birl-hmc is 0 by construction). *L1 to d_E*: "
+        "occupancy distance to the expert's (MIMIC's criterion). *violation*: expected cost above "
+        "the budget. *time*: the method's wall time (MaxEnt and HMC run once per seed; their time "
+        "is repeated on each discount's row, and HMC's counts its chains on one core, shared by the "
+        "scenarios of one posterior).",
         "",
         "Methods: `centroid-opt|mce|birl` (estimated from the demonstrations), `centroid-exact` "
         "(closed form, known expert, the scenario's model), `mimic`, `bc` (BC transfer), "
         "`best-case` (one random feasible reward), `maxent` and `maxent-state` (MaxEnt IRL, "
-        "state-action and state-only rewards, MAP under a Gaussian prior), `policy-walk` (Bayesian "
-        f"IRL, hypercube prior, {POLICY_WALK_CHAINS} chains), `oracle` (plans with the true reward). "
-        f"Budgets: {budget}; PolicyWalk's chains {chains}"
-        + (f", Taxi {SLOW_CHAINS['taxi']}" if "taxi" in names and not quick else "")
+        "state-action and state-only rewards, MAP under a Gaussian prior), `birl-hmc` (Bayesian "
+        f"IRL, hypercube prior, its posterior sampled by HMC, {HMC_CHAINS} chains; PolicyWalk samples "
+        "the same posterior and is compared with it in bench_bayesian.md), `oracle` (plans with the "
+        f"true reward). Budgets: {budget}; HMC's chains {chains}"
+        + "".join(f", {n} {b}" for n, b in slow.items())
         + ". A method whose convergence criterion failed on any seed is marked *(not converged)*.",
         "",
         "## Scenarios",
@@ -679,15 +706,19 @@ def report(
         f"feature set by {MAXENT_FOLDS}-fold cross-validation over the episodes of seed 0's "
         "demonstrations (the held-out episodes' discounted log-likelihood under the fitted soft "
         "policy; never the target), on the grid " + ", ".join(f"{a:g}" for a in MAXENT_ALPHAS)
-        + ". **PolicyWalk**: split rank-normalised R-hat and bulk ESS (ArviZ) over "
-        f"{POLICY_WALK_CHAINS} chains, on every coordinate of a non-terminal state; converged "
-        "when R-hat <= 1.01 and ESS >= 400 everywhere. The chains start from the prior, adapt "
-        "each coordinate's step during burn-in towards an acceptance of 0.35, and stop at the "
-        "declared cap when they have not converged.",
+        + ". **Bayesian IRL by HMC** (`birl-hmc`): split rank-normalised R-hat and bulk ESS "
+        f"(ArviZ) over {HMC_CHAINS} chains, on every coordinate of a non-terminal state; converged "
+        f"when R-hat <= {HMC_RHAT_MAX:g} and ESS >= {HMC_ESS_MIN:g} everywhere. Each chain starts "
+        "at its own point of the box, adapts its leapfrog step (towards an acceptance of 0.8) and "
+        f"its diagonal mass matrix during {chains['warmup']} warm-up transitions, and draws "
+        f"{chains['n_draws']} per round until it converges or reaches {chains['max_draws']} draws; "
+        "scenarios with the same posterior (same source, demonstrations and temperature: the "
+        "CliffWalking slip sweep and `cliffwalking`) share one set of chains. *divergent*: "
+        "trajectories whose energy error exceeded 1000, after warm-up, all chains.",
         "",
         "| scenario | maxent alpha | gradient | converged | maxent-state alpha | gradient | converged | "
-        "PolicyWalk max R-hat | min ESS | draws/chain | acceptance | converged |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "HMC max R-hat | min ESS | draws/chain | acceptance | divergent | converged |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     alphas = choose_alphas(results)
     ok = {(r["scenario"], r["method"]): r.get("converged") for r in rows}
@@ -703,9 +734,9 @@ def report(
             f"{c.get('maxent_grad_norm', nan):.1e} | "
             f"{yes[ok.get((name, 'maxent'))]} | {a.get('state', {}).get('alpha', nan):g} | "
             f"{c.get('maxent_state_grad_norm', nan):.1e} | {yes[ok.get((name, 'maxent-state'))]} | "
-            f"{c.get('policy_walk_max_rhat', nan):.2f} | {c.get('policy_walk_min_ess', nan):.0f} | "
-            f"{c.get('policy_walk_draws', nan):.0f} | {c.get('policy_walk_acceptance', nan):.2f} | "
-            f"{yes[ok.get((name, 'policy-walk'))]} |"
+            f"{c.get('birl_hmc_max_rhat', nan):.3f} | {c.get('birl_hmc_min_ess', nan):.0f} | "
+            f"{c.get('birl_hmc_draws', nan):.0f} | {c.get('birl_hmc_acceptance', nan):.2f} | "
+            f"{c.get('birl_hmc_divergent', nan):.0f} | {yes[ok.get((name, 'birl-hmc'))]} |"
         )
     lines += [
         "",
@@ -784,7 +815,7 @@ def report(
         idx = _index(rows)
         qs = [SLIP_SWEEP[SLIP_SCENARIOS.index(n)] for n in sweep]
         curves = {}
-        for m in ("centroid-opt", "mimic", "bc", "best-case", "maxent", "maxent-state", "policy-walk"):
+        for m in ("centroid-opt", "mimic", "bc", "best-case", "maxent", "maxent-state", "birl-hmc"):
             ys = [idx[(n, CATALOG[n].target_gammas[0], m)] for n in sweep]
             label = m + (" (not converged)" if any(y.get("converged") is False for y in ys) else "")
             curves[label] = (qs, [y["suboptimality"] for y in ys], [y["suboptimality_se"] for y in ys])

@@ -1,26 +1,39 @@
 """The slow baselines' preliminary work as independent jobs: MaxEnt's prior strength by
-cross-validation (one job per scenario, feature set and fold) and PolicyWalk's chains
-(one job per scenario, seed, chain and round), so a sweep runner spreads them over
-processes or machines. Both are pure functions of their JSON job.
+cross-validation (one job per scenario, feature set and fold), and the chains of
+Bayesian IRL, by HMC (one job per posterior, chain and round) or by PolicyWalk (one job
+per scenario, seed, chain and round), so a sweep runner spreads them over processes or
+machines. All are pure functions of their JSON job.
 
 * :func:`alpha_jobs` / :func:`choose_alphas`: ``select_alpha``'s folds, split into jobs,
   and the alpha per (scenario, features) from their scores (the same choice as
   :func:`~centroid_gym.baselines.select_alpha` on the scenario's seed-0 demonstrations).
-* :func:`run_policy_walk_chains`: every (scenario, seed)'s chains, round by round,
-  extended until the diagnostics pass or the cap; returns the posterior summaries that
-  the ``run`` jobs take (``posteriors``).
+* :func:`run_hmc_chains`: the HMC chains of :func:`~centroid_gym.baselines.birl_hmc`
+  for every (scenario, seed), one set per distinct posterior (:func:`posterior_key`),
+  round by round, extended until the diagnostics pass or the cap; returns the posterior
+  summaries that the ``run`` jobs take (``posteriors["birl-hmc"]``).
+* :func:`run_policy_walk_chains`: the same for PolicyWalk's chains (``posteriors["policy-walk"]``).
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
+import time
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from centroid_gym.experiments.scenarios import get_scenario, make_env, source_model
 
+if TYPE_CHECKING:
+    from centroid_gym.mdp import TabularMDP
+
 __all__ = [
+    "HMC_CHAINS",
+    "HMC_ESS_MIN",
+    "HMC_INLINE_BUDGET",
+    "HMC_RHAT_MAX",
     "MAXENT_ALPHAS",
     "MAXENT_FEATURES",
     "MAXENT_FOLDS",
@@ -30,9 +43,13 @@ __all__ = [
     "POLICY_WALK_RHAT_MAX",
     "alpha_job",
     "alpha_jobs",
+    "birl_temperature",
     "chain_job",
     "choose_alphas",
+    "hmc_job",
     "policy_walk_temperature",
+    "posterior_key",
+    "run_hmc_chains",
     "run_policy_walk_chains",
 ]
 
@@ -45,12 +62,25 @@ MAXENT_FEATURES = {"maxent": "state_action", "maxent-state": "state"}
 #: PolicyWalk: chains per (scenario, seed), and the criterion every coordinate must meet.
 POLICY_WALK_CHAINS = 4
 POLICY_WALK_RHAT_MAX, POLICY_WALK_ESS_MIN = 1.01, 400.0
+#: HMC (:func:`~centroid_gym.baselines.birl_hmc`): chains per posterior, and the criterion
+#: every coordinate of a non-terminal state must meet.
+HMC_CHAINS = 4
+HMC_RHAT_MAX, HMC_ESS_MIN = 1.01, 400.0
+#: HMC's budget when its chains run inside a ``run`` job (no posterior computed beforehand:
+#: a scenario from a file, ``run_scenario`` called directly): warm-up transitions, draws per
+#: chain in the first round, and the cap (each later round adds ``n_draws``).
+HMC_INLINE_BUDGET = {"warmup": 100, "n_draws": 100, "max_draws": 100}
 
 
-def policy_walk_temperature(scenario: Any) -> float:
-    """PolicyWalk's Boltzmann temperature: the scenario's; a deterministic (OPT) expert is
-    modelled by a sharp likelihood (0.1)."""
+def birl_temperature(scenario: Any) -> float:
+    """The Boltzmann temperature of Bayesian IRL's likelihood (HMC and PolicyWalk, one
+    posterior): the scenario's; a deterministic (OPT) expert is modelled by a sharp
+    likelihood (0.1)."""
     return scenario.temperature if scenario.model != "opt" else 0.1
+
+
+#: The name :func:`birl_temperature` had when only PolicyWalk sampled the posterior.
+policy_walk_temperature = birl_temperature
 
 
 def _data(name: str, seed: int) -> tuple[Any, Any, Any]:
@@ -120,7 +150,7 @@ def chain_job(job: Mapping[str, Any]) -> dict[str, Any]:
 
     sc, source, demos = _data(job["scenario"], int(job["seed"]))
     out = chain_segment(source.mdp, counts(demos), dict(job["segment"]), seed=int(job["seed"]),
-                        temperature=policy_walk_temperature(sc))
+                        temperature=birl_temperature(sc))
     return {"kind": "chain", "scenario": sc.name, "seed": int(job["seed"]),
             "chain": int(job["segment"]["chain"]), "round": int(job["segment"]["round"]),
             "draws": np.asarray(out["draws"]).reshape(len(out["draws"]), -1).tolist(),
@@ -206,3 +236,149 @@ def run_policy_walk_chains(
             }
         active = nxt
     return out
+
+
+# -- HMC's chains --------------------------------------------------------------------------
+def posterior_key(
+    source: TabularMDP, counts_: np.ndarray, temperature: float, *, seed: int,
+    budget: Mapping[str, int] | None = None,
+) -> str:
+    """What makes two (scenario, seed) pairs share one set of HMC chains: the SHA-256 of
+    everything the posterior and the chains depend on: the source MDP's transitions (as a
+    canonical CSR matrix), terminal states and discount, the counts ``N: (S, A)``, the
+    temperature, and the chains' seed and budget (so a pair's draws never depend on which
+    other pairs a run holds). The start distribution is left out: the posterior does not
+    depend on it. Scenarios that differ only in their target (the ``cliff-slip-*`` sweep and
+    ``cliffwalking``) get one key per seed."""
+    import scipy.sparse as sp
+
+    P = sp.csr_array(source.sparse_transitions(), dtype=np.float64, copy=True)
+    P.sum_duplicates()
+    P.sort_indices()
+    h = hashlib.sha256()
+    head = [source.n_states, source.n_actions, float(source.gamma), float(temperature), int(seed),
+            dict(sorted((budget or {}).items()))]
+    h.update(json.dumps(head).encode())
+    for a in (P.indptr.astype(np.int64), P.indices.astype(np.int64), P.data,
+              np.asarray(source.terminal, dtype=np.bool_), np.asarray(counts_, dtype=np.float64)):
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()
+
+
+def hmc_job(job: Mapping[str, Any]) -> dict[str, Any]:
+    """One segment of one HMC chain (:func:`~centroid_gym.baselines.birl_hmc.hmc_segment`) on
+    the demonstrations of ``(scenario, seed)``, with :func:`birl_temperature`. The job is
+    ``{"kind": "hmc", "scenario", "seed", "round", "segment": {"chain", "n_draws", "warmup",
+    "state"}}``; the result carries ``draws`` ``(n, S A)`` as nested lists, the chain's
+    ``state`` for the next round, its statistics, and ``seconds`` (the segment's wall time)."""
+    from centroid_gym.baselines._empirical import counts
+    from centroid_gym.baselines.birl_hmc import hmc_segment
+
+    sc, source, demos = _data(job["scenario"], int(job["seed"]))
+    t0 = time.perf_counter()
+    out = hmc_segment(source.mdp, counts(demos), dict(job["segment"]), seed=int(job["seed"]),
+                      temperature=birl_temperature(sc))
+    seconds = time.perf_counter() - t0
+    draws = np.asarray(out["draws"])
+    return {"kind": "hmc", "scenario": sc.name, "seed": int(job["seed"]),
+            "chain": int(job["segment"]["chain"]), "round": int(job["round"]),
+            "draws": draws.reshape(len(draws), -1).tolist(), "state": out["state"],
+            "acceptance_rate": float(out["acceptance_rate"]), "step_size": float(out["step_size"]),
+            "n_divergent": int(out["n_divergent"]), "leapfrogs": int(out["leapfrogs"]), "seconds": seconds}
+
+
+def run_hmc_chains(
+    pairs: Sequence[tuple[str, int]],
+    map_jobs: Callable[[list[dict[str, Any]]], list[dict[str, Any] | None]],
+    *,
+    budget: Callable[[str], Mapping[str, int]],
+) -> dict[tuple[str, int], dict[str, Any]]:
+    """HMC's chains (:func:`~centroid_gym.baselines.birl_hmc`) for every (scenario, seed),
+    :data:`HMC_CHAINS` per posterior, round by round through ``map_jobs`` (jobs in, results
+    in job order out; ``None`` for a failed job). Pairs with the same :func:`posterior_key`
+    (same source MDP, counts, temperature, seed and budget) run one set of chains, whose
+    summary each of them gets.
+
+    Round 0 warms every chain up (``warmup`` transitions: step size and mass matrix adapted)
+    and records ``n_draws`` draws; each later round adds ``n_draws`` draws to every chain of
+    a posterior that has not met R-hat <= :data:`HMC_RHAT_MAX` and bulk ESS >=
+    :data:`HMC_ESS_MIN` on every coordinate of a non-terminal state, while the total stays
+    within ``max_draws`` per chain: the rounds of ``birl_hmc(n_draws=, max_draws=,
+    warmup=)``, whose draws these are. ``budget(name)`` gives ``warmup``, ``n_draws`` and
+    ``max_draws``.
+
+    Returns, per pair, the summary a ``run`` job takes as ``posteriors["birl-hmc"]``:
+    ``reward`` (the pooled mean, ``(S, A)`` as lists), ``max_rhat`` (``None`` for infinity),
+    ``min_ess``, ``median_rhat``, ``converged``, ``n_draws`` (per chain), ``n_rounds``,
+    ``acceptance_rate`` and ``step_size`` (means over the chains), ``n_divergent`` (after
+    warm-up, all chains), ``leapfrogs`` (all chains), ``seconds`` (the segments' wall
+    times summed: the sampling's cost on one core), ``key``; or ``error`` when a chain failed.
+    """
+    from centroid_gym.baselines._empirical import counts
+    from centroid_gym.baselines.policy_walk import chain_diagnostics
+
+    groups: dict[str, dict[str, Any]] = {}
+    key_of: dict[tuple[str, int], str] = {}
+    for name, seed in pairs:
+        b = {k: int(v) for k, v in budget(name).items()}
+        if set(b) != {"warmup", "n_draws", "max_draws"} or b["max_draws"] < b["n_draws"] or b["n_draws"] < 4:
+            raise ValueError(f"budget({name!r}) must give warmup, n_draws >= 4 and max_draws >= n_draws, "
+                             f"got {b}")
+        sc, source, demos = _data(name, seed)
+        key = posterior_key(source.mdp, counts(demos), birl_temperature(sc), seed=seed, budget=b)
+        key_of[(name, seed)] = key
+        if key not in groups:
+            S, A = source.mdp.n_states, source.mdp.n_actions
+            groups[key] = {"scenario": name, "seed": seed, "shape": (S, A), "live": ~source.mdp.terminal,
+                           "budget": b, "parts": [[] for _ in range(HMC_CHAINS)], "outs": None,
+                           "total": 0, "round": 0, "seconds": 0.0}
+    done: dict[str, dict[str, Any]] = {}
+    active = list(groups)
+    while active:
+        jobs = []
+        for key in active:
+            g = groups[key]
+            for c in range(HMC_CHAINS):
+                spec = {"chain": c, "n_draws": g["budget"]["n_draws"], "warmup": g["budget"]["warmup"],
+                        "state": None if g["outs"] is None else g["outs"][c]["state"]}
+                jobs.append({"kind": "hmc", "scenario": g["scenario"], "seed": g["seed"], "round": g["round"],
+                             "segment": spec})
+        results = map_jobs(jobs)
+        nxt = []
+        for i, key in enumerate(active):
+            g = groups[key]
+            outs = results[i * HMC_CHAINS:(i + 1) * HMC_CHAINS]
+            if any(o is None for o in outs):
+                done[key] = {"error": "an HMC chain job failed", "key": key}
+                continue
+            S, A = g["shape"]
+            for c, o in enumerate(outs):
+                g["parts"][c].append(np.asarray(o["draws"], dtype=np.float64).reshape(-1, S, A))
+            g["outs"], g["round"] = outs, g["round"] + 1
+            g["total"] += g["budget"]["n_draws"]
+            g["seconds"] += float(sum(o.get("seconds", 0.0) for o in outs))
+            draws = np.stack([np.concatenate(p) for p in g["parts"]])
+            rhat, ess = chain_diagnostics(draws)
+            live = np.repeat(g["live"][:, None], A, axis=1)
+            if live.any():
+                max_rhat, min_ess = float(rhat[live].max()), float(ess[live].min())
+                median_rhat = float(np.median(rhat[live]))
+            else:
+                max_rhat, min_ess, median_rhat = 1.0, float(HMC_CHAINS * g["total"]), 1.0
+            converged = max_rhat <= HMC_RHAT_MAX and min_ess >= HMC_ESS_MIN
+            if not converged and g["total"] + g["budget"]["n_draws"] <= g["budget"]["max_draws"]:
+                nxt.append(key)
+                continue
+            finite = lambda x: x if np.isfinite(x) else None  # noqa: E731  (JSON has no inf)
+            done[key] = {
+                "reward": draws.mean(axis=(0, 1)).tolist(), "max_rhat": finite(max_rhat),
+                "min_ess": float(min_ess), "median_rhat": finite(median_rhat), "converged": bool(converged),
+                "n_draws": g["total"], "n_rounds": g["round"],
+                "acceptance_rate": float(np.mean([o["acceptance_rate"] for o in outs])),
+                "step_size": float(np.mean([o["step_size"] for o in outs])),
+                "n_divergent": int(sum(o["n_divergent"] for o in outs)),
+                "leapfrogs": int(sum(o["leapfrogs"] for o in outs)),
+                "seconds": g["seconds"], "key": key,
+            }
+        active = nxt
+    return {pair: dict(done[key]) for pair, key in key_of.items()}

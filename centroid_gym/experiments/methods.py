@@ -62,14 +62,20 @@ class RunContext:
     policy_walk_samples: int = 25
     """Draws per PolicyWalk chain when the chains run in this process (``posteriors`` not
     given): 4 chains, one draw per ``S A`` proposals after ``5 S A`` of burn-in."""
+    hmc_budget: Mapping[str, int] | None = None
+    """HMC's budget when its chains run in this process (``posteriors`` not given):
+    ``warmup``, ``n_draws`` and ``max_draws`` per chain (4 chains); ``None``:
+    :data:`~centroid_gym.experiments.baseline_jobs.HMC_INLINE_BUDGET`."""
     check_convergence: bool = False
     """Kept for compatibility: every iterative method now reports its diagnostics."""
     maxent_alpha: Mapping[str, float] = field(default_factory=dict)
     """MaxEnt's prior strength per reward features (``"state_action"``, ``"state"``),
     chosen by held-out likelihood beforehand; missing: ``DEFAULT_ALPHA``."""
     posteriors: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
-    """Per method name: a posterior computed beforehand (PolicyWalk's chains run as jobs:
-    :func:`~centroid_gym.experiments.baseline_jobs.run_policy_walk_chains`)."""
+    """Per method name: a posterior computed beforehand (the chains run as jobs:
+    :func:`~centroid_gym.experiments.baseline_jobs.run_hmc_chains` for ``"birl-hmc"``,
+    :func:`~centroid_gym.experiments.baseline_jobs.run_policy_walk_chains` for
+    ``"policy-walk"``)."""
     fitted: dict[str, Any] = field(default_factory=dict)
     """Per method name: what its ``fit`` made (set by :meth:`fit`)."""
     fit_seconds: dict[str, float] = field(default_factory=dict)
@@ -78,11 +84,13 @@ class RunContext:
     """Convergence measures reported by the methods (keys: their :class:`Diagnostic`)."""
 
     def fit(self, method: Method) -> Any:
-        """Run ``method.fit`` once for this seed (timed) and keep its result."""
+        """Run ``method.fit`` once for this seed (timed, plus the ``seconds`` a
+        :class:`FittedReward` says were spent on it beforehand) and keep its result."""
         if method.fit is not None and method.name not in self.fitted:
             t0 = time.perf_counter()
-            self.fitted[method.name] = method.fit(self)
-            self.fit_seconds[method.name] = time.perf_counter() - t0
+            self.fitted[method.name] = fitted = method.fit(self)
+            before = float(getattr(fitted, "seconds", 0.0))
+            self.fit_seconds[method.name] = time.perf_counter() - t0 + before
         return self.fitted.get(method.name)
 
 
@@ -147,6 +155,8 @@ class FittedReward:
     """``(S, A)`` the reward."""
     half: np.ndarray | None = None
     """``(S, A)`` the same learned with half the budget, when a method checks that way."""
+    seconds: float = 0.0
+    """Wall time spent on it before the run (chains run as jobs), counted in the fit's time."""
 
 
 # -- the methods ---------------------------------------------------------------------------
@@ -287,6 +297,54 @@ def _policy_walk_converged(d: Mapping[str, float]) -> bool:
     return rhat <= POLICY_WALK_RHAT_MAX and ess >= POLICY_WALK_ESS_MIN
 
 
+def _birl_hmc_fit(ctx: RunContext) -> FittedReward:
+    """Bayesian IRL's posterior-mean reward under the hypercube prior by HMC, once per seed
+    (it does not depend on the target): from the chains run beforehand as jobs
+    (``posteriors["birl-hmc"]``, :func:`~centroid_gym.experiments.baseline_jobs.run_hmc_chains`),
+    else :func:`~centroid_gym.baselines.birl_hmc` here at ``ctx.hmc_budget``."""
+    pre = ctx.posteriors.get("birl-hmc")
+    if pre is None:
+        from centroid_gym.baselines.birl_hmc import birl_hmc
+        from centroid_gym.experiments.baseline_jobs import (
+            HMC_CHAINS,
+            HMC_ESS_MIN,
+            HMC_INLINE_BUDGET,
+            HMC_RHAT_MAX,
+            birl_temperature,
+        )
+
+        b = dict(HMC_INLINE_BUDGET if ctx.hmc_budget is None else ctx.hmc_budget)
+        res = birl_hmc(
+            ctx.source.mdp, ctx.demos, n_chains=HMC_CHAINS, seed=ctx.seed, n_draws=int(b["n_draws"]),
+            max_draws=int(b["max_draws"]), warmup=int(b["warmup"]),
+            temperature=birl_temperature(ctx.scenario), rhat_max=HMC_RHAT_MAX, ess_min=HMC_ESS_MIN,
+        )
+        pre = {"reward": res.reward, "max_rhat": res.max_rhat, "min_ess": res.min_ess,
+               "acceptance_rate": res.acceptance_rate, "n_draws": res.n_draws, "n_divergent": res.n_divergent}
+    if "error" in pre:
+        raise RuntimeError(f"HMC's chains failed: {pre['error']}")
+    rhat = pre["max_rhat"]
+    ctx.diagnostics["birl_hmc_max_rhat"] = float("inf") if rhat is None else float(rhat)
+    ctx.diagnostics["birl_hmc_min_ess"] = float(pre["min_ess"])
+    ctx.diagnostics["birl_hmc_acceptance"] = float(pre["acceptance_rate"])
+    ctx.diagnostics["birl_hmc_draws"] = float(pre["n_draws"])
+    ctx.diagnostics["birl_hmc_divergent"] = float(pre["n_divergent"])
+    return FittedReward(np.asarray(pre["reward"], dtype=np.float64), None, float(pre.get("seconds", 0.0)))
+
+
+def _birl_hmc_converged(d: Mapping[str, float]) -> bool:
+    from centroid_gym.experiments.baseline_jobs import HMC_ESS_MIN, HMC_RHAT_MAX
+
+    rhat, ess = d.get("birl_hmc_max_rhat"), d.get("birl_hmc_min_ess")
+    if rhat is None or ess is None:
+        return False
+    return bool(rhat <= HMC_RHAT_MAX and ess >= HMC_ESS_MIN)
+
+
+def _birl_hmc(ctx: RunContext, target: TabularMDP, cost: Any, budget: Any) -> np.ndarray:
+    return _plan(target, ctx.fitted["birl-hmc"].reward, cost, budget)
+
+
 def _policy_walk(ctx: RunContext, target: TabularMDP, cost: Any, budget: Any) -> np.ndarray:
     return _plan(target, ctx.fitted["policy-walk"].reward, cost, budget)
 
@@ -348,6 +406,25 @@ _REGISTRY = (
             Diagnostic("policy_walk_draws", "draws per chain"),
         ),
         converged=_policy_walk_converged,
+        criterion="R-hat <= 1.01 and bulk ESS >= 400 on every coordinate of a non-terminal state",
+    ),
+    Method(
+        "birl-hmc",
+        "Bayesian IRL (HMC): the posterior mean under the uniform hypercube prior (PolicyWalk's "
+        "posterior), sampled by Hamiltonian Monte Carlo (4 chains), planned in M'",
+        _DEMOS_M,
+        _birl_hmc,
+        fit=_birl_hmc_fit,
+        diagnostics=(
+            Diagnostic("birl_hmc_max_rhat", "largest split rank-normalised R-hat over the coordinates "
+                       "of non-terminal states (ArviZ)"),
+            Diagnostic("birl_hmc_min_ess", "smallest bulk effective sample size over them (ArviZ)",
+                       worst="min"),
+            Diagnostic("birl_hmc_acceptance", "mean acceptance probability of the chains after warm-up"),
+            Diagnostic("birl_hmc_draws", "draws per chain after warm-up"),
+            Diagnostic("birl_hmc_divergent", "divergent trajectories after warm-up, all chains"),
+        ),
+        converged=_birl_hmc_converged,
         criterion="R-hat <= 1.01 and bulk ESS >= 400 on every coordinate of a non-terminal state",
     ),
     Method("oracle", "plans with the true reward of M' (the reference: 0 suboptimality)",

@@ -92,8 +92,8 @@ class MethodResult:
     """Its standard error, from the estimate of ``E max J`` alone (delta method)."""
     hypercube_suboptimality: float
     """The same scale under the posterior mean of Bayesian IRL with the uniform
-    hypercube prior (PolicyWalk's estimate of it, so PolicyWalk scores 0 by
-    construction); ``nan`` when PolicyWalk did not run."""
+    hypercube prior (HMC's estimate of it, ``birl-hmc``, so that method scores 0 by
+    construction; PolicyWalk's when only ``policy-walk`` ran); ``nan`` when neither ran."""
     occupancy_l1: float
     """``||d_{M', pi} - d_{M, pi_E}||_1`` (MIMIC's criterion)."""
     violation: float
@@ -259,6 +259,7 @@ def run_scenario(
     references: Mapping[float, PriorReference] | None = None,
     maxent_iter: int = 200,
     policy_walk_samples: int = 25,
+    hmc_budget: Mapping[str, int] | None = None,
     check_convergence: bool = False,
     maxent_alpha: Mapping[str, float] | None = None,
     posteriors: Mapping[str, Mapping[str, Any]] | None = None,
@@ -289,14 +290,17 @@ def run_scenario(
         maxent_iter: the most L-BFGS iterations of MaxEnt IRL.
         policy_walk_samples: draws per PolicyWalk chain when its chains run here (4
             chains; see :class:`~centroid_gym.experiments.methods.RunContext`).
+        hmc_budget: ``warmup``, ``n_draws`` and ``max_draws`` per HMC chain when its chains
+            run here (default
+            :data:`~centroid_gym.experiments.baseline_jobs.HMC_INLINE_BUDGET`).
         check_convergence: kept for compatibility (every iterative method reports its
             diagnostics).
         maxent_alpha: MaxEnt's prior strength per features (``"state_action"``,
             ``"state"``), e.g. chosen by
             :func:`~centroid_gym.experiments.baseline_jobs.choose_alphas`; default
             ``DEFAULT_ALPHA``.
-        posteriors: per method name, a posterior computed beforehand (PolicyWalk's chains
-            run as jobs).
+        posteriors: per method name, a posterior computed beforehand (HMC's or PolicyWalk's
+            chains run as jobs).
         progress: called with a short label before each step (for progress bars).
 
     Returns:
@@ -311,6 +315,11 @@ def run_scenario(
     # Checked before the expensive steps below, not after them.
     maxent_iter = check_int(maxent_iter, name="maxent_iter", minimum=1)
     policy_walk_samples = check_int(policy_walk_samples, name="policy_walk_samples", minimum=1)
+    if hmc_budget is not None and (
+        not isinstance(hmc_budget, Mapping) or set(hmc_budget) != {"warmup", "n_draws", "max_draws"}
+    ):
+        raise ValueError(f"hmc_budget must be a mapping with the keys warmup, n_draws and max_draws, got "
+                         f"{describe(hmc_budget)}")
     chosen = scenario_methods(scenario, methods)
     tick = progress or (lambda _label: None)
 
@@ -348,13 +357,15 @@ def run_scenario(
         source.reward,
         maxent_iter=maxent_iter,
         policy_walk_samples=policy_walk_samples,
+        hmc_budget=None if hmc_budget is None else dict(hmc_budget),
         check_convergence=check_convergence,
         maxent_alpha=dict(maxent_alpha or {}),
         posteriors=dict(posteriors or {}),
     )
-    # The hypercube criterion scores every policy under PolicyWalk's posterior mean.
-    walk = [m for m in chosen if m.name == "policy-walk"]
-    posterior = ctx.fit(walk[0]).reward if walk else None
+    # The hypercube criterion scores every policy under Bayesian IRL's posterior mean: HMC's
+    # when it runs (it converges), else PolicyWalk's.
+    bayes = [m for name in ("birl-hmc", "policy-walk") for m in chosen if m.name == name]
+    posterior = ctx.fit(bayes[0]).reward if bayes else None
     for g in scenario.target_gammas:
         target = target_model(scenario, g)
         targets[g] = target
@@ -371,7 +382,7 @@ def run_scenario(
         for method in chosen:
             name = method.name
             tick(f"gamma'={g} {name}")
-            ctx.fit(method)  # once per seed (MaxEnt's reward, PolicyWalk's chain), timed apart
+            ctx.fit(method)  # once per seed (MaxEnt's reward, the Bayesian chains), timed apart
             t0 = time.perf_counter()
             pi = method(ctx, target.mdp, cost, budget)
             # The fit ran once for every target: its time counts on each of the method's rows.
@@ -435,11 +446,15 @@ def run_job(job: Mapping[str, Any]) -> dict[str, Any]:
       "max_draws": m, "rel_stderr": e}`` (the last two optional): :func:`prior_reference`;
       returns its fields.
     * ``{"kind": "run", "scenario": NAME, "seed": s, "maxent_iter": ..., "policy_walk_samples":
-      ..., "policies": bool}``: :func:`run_scenario` without the normalisation (the
-      aggregation applies the references); returns ``scenario``, ``seed``,
+      ..., "hmc_budget": {...}, "maxent_alpha": {...}, "posteriors": {...}, "methods": [...],
+      "policies": bool}`` (all but the first three optional): :func:`run_scenario` without
+      the normalisation (the aggregation applies the references); returns ``scenario``, ``seed``,
       ``n_transitions``, ``n_episodes``, ``diagnostics`` and one dict per (discount,
       method) in ``results``, each with its ``policy`` as nested lists when ``policies``;
       with an expert from a dataset also ``"expert": "dataset"``.
+    * ``"alpha"``, ``"chain"`` and ``"hmc"``: the slow baselines' preliminary work (MaxEnt's
+      folds, PolicyWalk's and HMC's chain segments), see
+      :mod:`~centroid_gym.experiments.baseline_jobs`.
 
     Either kind may carry ``"spec"``, a whole scenario (:func:`job_scenario`), for scenarios
     that are not built in, and ``"planner"``: ``"auto"`` (the default), ``"vi"`` or
@@ -467,12 +482,12 @@ def _run_job(job: Mapping[str, Any]) -> dict[str, Any]:
             sc, float(job["target_gamma"]), n_draws=int(job["n_draws"]), seed=int(job["seed"])
         )
         return {"kind": "reference", **{k: getattr(ref, k) for k in ref.__dataclass_fields__}}
-    if kind in ("alpha", "chain"):
-        from centroid_gym.experiments.baseline_jobs import alpha_job, chain_job
+    if kind in ("alpha", "chain", "hmc"):
+        from centroid_gym.experiments.baseline_jobs import alpha_job, chain_job, hmc_job
 
-        return (alpha_job if kind == "alpha" else chain_job)(job)
+        return {"alpha": alpha_job, "chain": chain_job, "hmc": hmc_job}[kind](job)
     if kind != "run":
-        raise ValueError(f"job['kind'] must be 'reference', 'alpha', 'chain' or 'run', got {kind!r}")
+        raise ValueError(f"job['kind'] must be 'reference', 'alpha', 'chain', 'hmc' or 'run', got {kind!r}")
     run = run_scenario(
         sc,
         seed=int(job["seed"]),
@@ -480,6 +495,7 @@ def _run_job(job: Mapping[str, Any]) -> dict[str, Any]:
         n_feasible=0,
         maxent_iter=int(job.get("maxent_iter", 200)),
         policy_walk_samples=int(job.get("policy_walk_samples", 25)),
+        hmc_budget=job.get("hmc_budget"),
         check_convergence=True,
         maxent_alpha=job.get("maxent_alpha"),
         posteriors=job.get("posteriors"),
