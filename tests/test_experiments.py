@@ -95,17 +95,20 @@ def test_the_package_names_stay_and_do_not_warn():
 
 def test_rows_carry_the_convergence_verdict_of_their_method():
     sc = get_scenario("opt-reversed").with_options(n_episodes=3)
-    run = run_scenario(sc, seed=0, methods=["maxent", "maxent-state", "policy-walk", "bc"], n_feasible=0,
-                       policy_walk_samples=8)
+    hmc = {"warmup": 0, "n_draws": 4, "max_draws": 4}
+    run = run_scenario(sc, seed=0, methods=["maxent", "maxent-state", "policy-walk", "birl-hmc", "bc"],
+                       n_feasible=0, policy_walk_samples=8, hmc_budget=hmc)
     for r in run.results:
         method = METHODS[r.method]
         assert r.converged == (None if method.converged is None else method.converged(run.diagnostics))
     by = {r.method: r.converged for r in run.results}
     assert by["bc"] is None and by["maxent"] and by["maxent-state"]
-    assert by["policy-walk"] is False  # 8 draws per chain cannot give an ESS of 400
+    assert by["policy-walk"] is False and by["birl-hmc"] is False  # 8 or 4 draws per chain: ESS < 400
     assert run.diagnostics["maxent_grad_norm"] <= 1e-8 and run.diagnostics["policy_walk_max_rhat"] > 1.01
+    assert run.diagnostics["birl_hmc_min_ess"] < 400 and run.diagnostics["birl_hmc_draws"] == 4
     table = experiments.markdown_table(experiments.summarize([run]))
     assert "policy-walk (not converged)" in table and "maxent (not converged)" not in table
+    assert "birl-hmc (not converged)" in table
 
 
 def _bench():

@@ -121,6 +121,8 @@ def test_the_transfer_benchmark_writes_the_same_tables_on_both_backends(tmp_path
     spec = importlib.util.spec_from_file_location("transfer_bench", root / "benchmarks" / "transfer.py")
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
+    # Two rounds of HMC's chains (a chain continued on another worker), at a budget that runs quickly.
+    bench.QUICK_HMC_BUDGET = {"warmup": 2, "n_draws": 4, "max_draws": 8}
     args = ["--quick", "--scenarios", "start-shift-opt", "--seeds", "2"]
     assert bench.main([*args, "--out", str(tmp_path / "serial")]) == 0
     assert bench.main([*args, "--out", str(tmp_path / "ray"), "--backend", "ray", "--workers", "2"]) == 0
