@@ -145,3 +145,23 @@ def test_the_ranking_counts_only_converged_baselines_and_lists_changed_verdicts(
     (change,) = bench.verdict_changes(old, new)
     assert "loss -> win" in change and "maxent did not converge" in change
     assert bench.verdict_changes(new, new) == []
+
+
+def test_the_summary_names_the_bayesian_rows_that_did_not_converge_with_their_worst_diagnostics():
+    bench = _bench()
+    assert "birl-hmc" in bench.SUMMARY and "policy-walk" not in bench.SUMMARY + bench.ITERATIVE
+
+    def results(flag):
+        return [{"kind": "run", "scenario": "opt-reversed", "seed": s, "n_episodes": 5,
+                 "diagnostics": {"birl_hmc_max_rhat": 1.02 + s / 100, "birl_hmc_min_ess": 350.0 - s},
+                 "results": [_row("centroid-opt", 0.5, s), _row("mimic", 0.6, s),
+                             _row("birl-hmc", 0.1, s, flag), _row("oracle", 0.0, s)]} for s in (0, 1)]
+
+    text = bench.summary_text(results(False), figures="")
+    # The worst over seeds: the largest R-hat, the smallest ESS.
+    assert "birl-hmc passes in 0 of 1 rows; not converged: opt-reversed (R-hat 1.03, ESS 349)" in text
+    assert "best baseline mimic" in text  # left out of the ranking
+    text = bench.summary_text(results(True), figures="", previous=results(False))
+    assert "birl-hmc passes in 1 of 1 rows" in text and "best baseline birl-hmc" in text
+    change = f"`opt-reversed` ({bench.G} 0.7): win -> loss: the best baseline was mimic (0.60), now birl-hmc (0.10)"
+    assert change in text
