@@ -163,5 +163,6 @@ def test_the_summary_names_the_bayesian_rows_that_did_not_converge_with_their_wo
     assert "best baseline mimic" in text  # left out of the ranking
     text = bench.summary_text(results(True), figures="", previous=results(False))
     assert "birl-hmc passes in 1 of 1 rows" in text and "best baseline birl-hmc" in text
-    change = f"`opt-reversed` ({bench.G} 0.7): win -> loss: the best baseline was mimic (0.60), now birl-hmc (0.10)"
+    change = (f"`opt-reversed` ({bench.G} 0.7): win -> loss: the best baseline was mimic (0.60), now "
+              "birl-hmc (0.10)")
     assert change in text
