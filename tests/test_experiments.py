@@ -166,3 +166,15 @@ def test_the_summary_names_the_bayesian_rows_that_did_not_converge_with_their_wo
     change = (f"`opt-reversed` ({bench.G} 0.7): win -> loss: the best baseline was mimic (0.60), now "
               "birl-hmc (0.10)")
     assert change in text
+
+
+def test_the_benchmarks_run_jobs_take_hmcs_posterior_and_leave_policy_walk_out():
+    bench = _bench()
+    post = {"reward": [[0.0]], "max_rhat": 1.0, "min_ess": 500.0}
+    jobs = bench.run_jobs_for(["opt-reversed"], [0, 1], {}, {("opt-reversed", 0): post}, quick=True)
+    with_post, without = jobs
+    assert "birl-hmc" in with_post["methods"] and "policy-walk" not in with_post["methods"]
+    assert with_post["posteriors"] == {"birl-hmc": post} and "hmc_budget" not in with_post
+    # No posterior (a scenario from a file): the run job samples at the benchmark's budget.
+    assert without["hmc_budget"] == bench.QUICK_HMC_BUDGET and "posteriors" not in without
+    assert bench.hmc_budget("taxi", quick=False) == bench.SLOW_HMC.get("taxi", bench.HMC_BUDGET)
