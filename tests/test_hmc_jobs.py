@@ -16,6 +16,7 @@ from centroid_gym.experiments.baseline_jobs import (
     HMC_CHAINS,
     _data,
     birl_temperature,
+    pack_array,
     posterior_key,
     run_hmc_chains,
 )
@@ -53,8 +54,8 @@ def _fake_map(calls):
         for j in jobs:
             S, A = _shape(j["scenario"])
             c, n = j["segment"]["chain"], j["segment"]["n_draws"]
-            draws = np.random.default_rng([j["seed"], c, j["round"]]).uniform(-1, 1, (n, S * A))
-            out.append({"draws": draws.tolist(), "state": {"round": j["round"]}, "acceptance_rate": 0.8,
+            draws = np.random.default_rng([j["seed"], c, j["round"]]).uniform(-1, 1, (n, S, A))
+            out.append({"draws": pack_array(draws), "state": {"round": j["round"]}, "acceptance_rate": 0.8,
                         "step_size": 0.1, "n_divergent": 0, "leapfrogs": 10, "seconds": 0.0})
         return out
 

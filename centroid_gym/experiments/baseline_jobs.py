@@ -16,6 +16,7 @@ machines. All are pure functions of their JSON job.
 
 from __future__ import annotations
 
+import base64
 import hashlib
 import json
 import time
@@ -47,10 +48,12 @@ __all__ = [
     "chain_job",
     "choose_alphas",
     "hmc_job",
+    "pack_array",
     "policy_walk_temperature",
     "posterior_key",
     "run_hmc_chains",
     "run_policy_walk_chains",
+    "unpack_array",
 ]
 
 #: The grid of MaxEnt's prior strength, the folds of its cross-validation, its tolerance.
@@ -265,12 +268,26 @@ def posterior_key(
     return h.hexdigest()
 
 
+def pack_array(a: np.ndarray) -> dict[str, Any]:
+    """A float64 array as JSON, exactly and compactly: ``{"shape": [...], "float64": base64
+    of its little-endian bytes}`` (a third of the size of nested lists, and read without
+    parsing a float per entry)."""
+    a = np.ascontiguousarray(a, dtype="<f8")
+    return {"shape": list(a.shape), "float64": base64.b64encode(a.tobytes()).decode("ascii")}
+
+
+def unpack_array(d: Mapping[str, Any]) -> np.ndarray:
+    """The array of :func:`pack_array`."""
+    return np.frombuffer(base64.b64decode(d["float64"]), dtype="<f8").reshape(d["shape"]).astype(np.float64)
+
+
 def hmc_job(job: Mapping[str, Any]) -> dict[str, Any]:
     """One segment of one HMC chain (:func:`~centroid_gym.baselines.birl_hmc.hmc_segment`) on
     the demonstrations of ``(scenario, seed)``, with :func:`birl_temperature`. The job is
     ``{"kind": "hmc", "scenario", "seed", "round", "segment": {"chain", "n_draws", "warmup",
-    "state"}}``; the result carries ``draws`` ``(n, S A)`` as nested lists, the chain's
-    ``state`` for the next round, its statistics, and ``seconds`` (the segment's wall time)."""
+    "state"}}``; the result carries ``draws`` ``(n, S, A)`` (:func:`pack_array`: a long
+    chain's draws are many), the chain's ``state`` for the next round, its statistics, and
+    ``seconds`` (the segment's wall time)."""
     from centroid_gym.baselines._empirical import counts
     from centroid_gym.baselines.birl_hmc import hmc_segment
 
@@ -282,7 +299,7 @@ def hmc_job(job: Mapping[str, Any]) -> dict[str, Any]:
     draws = np.asarray(out["draws"])
     return {"kind": "hmc", "scenario": sc.name, "seed": int(job["seed"]),
             "chain": int(job["segment"]["chain"]), "round": int(job["round"]),
-            "draws": draws.reshape(len(draws), -1).tolist(), "state": out["state"],
+            "draws": pack_array(draws), "state": out["state"],
             "acceptance_rate": float(out["acceptance_rate"]), "step_size": float(out["step_size"]),
             "n_divergent": int(out["n_divergent"]), "leapfrogs": int(out["leapfrogs"]), "seconds": seconds}
 
@@ -353,7 +370,9 @@ def run_hmc_chains(
                 continue
             S, A = g["shape"]
             for c, o in enumerate(outs):
-                g["parts"][c].append(np.asarray(o["draws"], dtype=np.float64).reshape(-1, S, A))
+                g["parts"][c].append(unpack_array(o["draws"]).reshape(-1, S, A))
+            # Kept for the next round: the chains' states and statistics, not their draws.
+            outs = [{k: v for k, v in o.items() if k != "draws"} for o in outs]
             g["outs"], g["round"] = outs, g["round"] + 1
             g["total"] += g["budget"]["n_draws"]
             g["seconds"] += float(sum(o.get("seconds", 0.0) for o in outs))
