@@ -95,17 +95,20 @@ def test_the_package_names_stay_and_do_not_warn():
 
 def test_rows_carry_the_convergence_verdict_of_their_method():
     sc = get_scenario("opt-reversed").with_options(n_episodes=3)
-    run = run_scenario(sc, seed=0, methods=["maxent", "maxent-state", "policy-walk", "bc"], n_feasible=0,
-                       policy_walk_samples=8)
+    hmc = {"warmup": 0, "n_draws": 4, "max_draws": 4}
+    run = run_scenario(sc, seed=0, methods=["maxent", "maxent-state", "policy-walk", "birl-hmc", "bc"],
+                       n_feasible=0, policy_walk_samples=8, hmc_budget=hmc)
     for r in run.results:
         method = METHODS[r.method]
         assert r.converged == (None if method.converged is None else method.converged(run.diagnostics))
     by = {r.method: r.converged for r in run.results}
     assert by["bc"] is None and by["maxent"] and by["maxent-state"]
-    assert by["policy-walk"] is False  # 8 draws per chain cannot give an ESS of 400
+    assert by["policy-walk"] is False and by["birl-hmc"] is False  # 8 or 4 draws per chain: ESS < 400
     assert run.diagnostics["maxent_grad_norm"] <= 1e-8 and run.diagnostics["policy_walk_max_rhat"] > 1.01
+    assert run.diagnostics["birl_hmc_min_ess"] < 400 and run.diagnostics["birl_hmc_draws"] == 4
     table = experiments.markdown_table(experiments.summarize([run]))
     assert "policy-walk (not converged)" in table and "maxent (not converged)" not in table
+    assert "birl-hmc (not converged)" in table
 
 
 def _bench():
@@ -142,3 +145,36 @@ def test_the_ranking_counts_only_converged_baselines_and_lists_changed_verdicts(
     (change,) = bench.verdict_changes(old, new)
     assert "loss -> win" in change and "maxent did not converge" in change
     assert bench.verdict_changes(new, new) == []
+
+
+def test_the_summary_names_the_bayesian_rows_that_did_not_converge_with_their_worst_diagnostics():
+    bench = _bench()
+    assert "birl-hmc" in bench.SUMMARY and "policy-walk" not in bench.SUMMARY + bench.ITERATIVE
+
+    def results(flag):
+        return [{"kind": "run", "scenario": "opt-reversed", "seed": s, "n_episodes": 5,
+                 "diagnostics": {"birl_hmc_max_rhat": 1.02 + s / 100, "birl_hmc_min_ess": 350.0 - s},
+                 "results": [_row("centroid-opt", 0.5, s), _row("mimic", 0.6, s),
+                             _row("birl-hmc", 0.1, s, flag), _row("oracle", 0.0, s)]} for s in (0, 1)]
+
+    text = bench.summary_text(results(False), figures="")
+    # The worst over seeds: the largest R-hat, the smallest ESS.
+    assert "birl-hmc passes in 0 of 1 rows; not converged: opt-reversed (R-hat 1.03, ESS 349)" in text
+    assert "best baseline mimic" in text  # left out of the ranking
+    text = bench.summary_text(results(True), figures="", previous=results(False))
+    assert "birl-hmc passes in 1 of 1 rows" in text and "best baseline birl-hmc" in text
+    change = (f"`opt-reversed` ({bench.G} 0.7): win -> loss: the best baseline was mimic (0.60), now "
+              "birl-hmc (0.10)")
+    assert change in text
+
+
+def test_the_benchmarks_run_jobs_take_hmcs_posterior_and_leave_policy_walk_out():
+    bench = _bench()
+    post = {"reward": [[0.0]], "max_rhat": 1.0, "min_ess": 500.0}
+    jobs = bench.run_jobs_for(["opt-reversed"], [0, 1], {}, {("opt-reversed", 0): post}, quick=True)
+    with_post, without = jobs
+    assert "birl-hmc" in with_post["methods"] and "policy-walk" not in with_post["methods"]
+    assert with_post["posteriors"] == {"birl-hmc": post} and "hmc_budget" not in with_post
+    # No posterior (a scenario from a file): the run job samples at the benchmark's budget.
+    assert without["hmc_budget"] == bench.QUICK_HMC_BUDGET and "posteriors" not in without
+    assert bench.hmc_budget("taxi", quick=False) == bench.SLOW_HMC.get("taxi", bench.HMC_BUDGET)
