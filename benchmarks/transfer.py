@@ -97,12 +97,22 @@ QUICK = (
 #: (``birl-hmc``, 4 chains per posterior): warm-up transitions per chain (step size and mass
 #: matrix adapted), draws per chain in the first round, and the cap on draws per chain
 #: (each later round adds ``n_draws`` to the chains of a posterior that has not converged).
-#: ``SLOW_HMC`` replaces the budget of a scenario by name (Taxi: 500 states, 6 actions).
+#: Most posteriors measured converged at 1,500 draws per chain and none at 1,000, so the
+#: first round is 1,500 (fewer rounds: each costs a job per chain). ``SLOW_HMC`` caps
+#: the posteriors measured not to converge within ``HMC_BUDGET`` (seed 0: MiniGrid R-hat
+#: 1.16 and ESS 17 at 4,000 draws, its leapfrog step 0.002; the BIRL expert at temperature
+#: 0.05 of discount-shift-birl, R-hat 2.3 with 3,000 divergent transitions; Taxi's step
+#: below 0.001 at 0.9 ms a leapfrog): their rows report the diagnostic and count as not
+#: converged, at a cost the 30-minute budget of the full run allows.
 BASELINE_BUDGET = {"maxent_iter": 3000}
 QUICK_BUDGET = {"maxent_iter": 3000}
-HMC_BUDGET = {"warmup": 300, "n_draws": 500, "max_draws": 4000}
+HMC_BUDGET = {"warmup": 300, "n_draws": 1500, "max_draws": 4500}
 QUICK_HMC_BUDGET = {"warmup": 100, "n_draws": 100, "max_draws": 100}
-SLOW_HMC: dict[str, dict[str, int]] = {}
+SLOW_HMC: dict[str, dict[str, int]] = {
+    "minigrid-distshift": {"warmup": 100, "n_draws": 200, "max_draws": 200},
+    "discount-shift-birl": {"warmup": 150, "n_draws": 250, "max_draws": 250},
+    "taxi": {"warmup": 10, "n_draws": 10, "max_draws": 10},
+}
 SLOW_BASELINES: dict[str, dict[str, int]] = {}
 #: Registered methods the benchmark does not run (PolicyWalk samples the same posterior as
 #: birl-hmc and does not converge within any budget here: benchmarks/bench_bayesian.py
