@@ -35,7 +35,9 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse
 import functools
 import hashlib
+import inspect
 import json
+import math
 import sys
 import time
 from collections.abc import Sequence
@@ -47,6 +49,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _results import save_figure, write_json, write_text
 
+from centroid_gym.baselines.birl_hmc import hmc_segment
 from centroid_gym.experiments import (
     SCENARIOS,
     SLIP_SCENARIOS,
@@ -108,10 +111,20 @@ BASELINE_BUDGET = {"maxent_iter": 3000}
 QUICK_BUDGET = {"maxent_iter": 3000}
 HMC_BUDGET = {"warmup": 300, "n_draws": 1500, "max_draws": 4500}
 QUICK_HMC_BUDGET = {"warmup": 100, "n_draws": 100, "max_draws": 100}
+#: The acceptance HMC's step adapts towards (the chain jobs use ``hmc_segment``'s default).
+HMC_TARGET_ACCEPT = inspect.signature(hmc_segment).parameters["target_accept"].default
 SLOW_HMC: dict[str, dict[str, int]] = {
     "minigrid-distshift": {"warmup": 100, "n_draws": 200, "max_draws": 200},
     "discount-shift-birl": {"warmup": 150, "n_draws": 250, "max_draws": 250},
     "taxi": {"warmup": 10, "n_draws": 10, "max_draws": 10},
+}
+#: Why each posterior of ``SLOW_HMC`` is capped (the prose names it with the diagnostic).
+SLOW_HMC_REASONS = {
+    "minigrid-distshift": "an OPT expert at temperature 0.1, and four of its seven actions leave "
+                          "the agent in place: the leapfrog step collapses",
+    "discount-shift-birl": "a BIRL expert at temperature 0.05, a likelihood so sharp that "
+                           "trajectories diverge",
+    "taxi": "500 states at temperature 0.1: the step collapses and a leapfrog costs about a millisecond",
 }
 SLOW_BASELINES: dict[str, dict[str, int]] = {}
 #: Registered methods the benchmark does not run (PolicyWalk samples the same posterior as
@@ -376,15 +389,25 @@ def verdict_changes(old: list[dict], new: list[dict]) -> list[str]:
 
 
 def _failure_reasons(results: list[dict], method: str, names: Sequence[str]) -> str:
-    """``name (worst diagnostic over seeds)`` for each scenario where ``method`` failed."""
+    """``name (worst diagnostic over seeds; why)`` for each scenario where ``method`` failed."""
     conv = _convergence(results)
     out = []
     for n in names:
         c = conv.get(n, {})
         if method in ("birl-hmc", "policy-walk"):
             prefix = method.replace("-", "_")
-            out.append(f"{n} (R-hat {c.get(prefix + '_max_rhat', float('nan')):.2f}, "
-                       f"ESS {c.get(prefix + '_min_ess', float('nan')):.0f})")
+            text = (f"{n} (R-hat {c.get(prefix + '_max_rhat', float('nan')):.2f}, "
+                    f"ESS {c.get(prefix + '_min_ess', float('nan')):.0f}")
+            if method == "birl-hmc":
+                seeds = [r["diagnostics"] for r in results if r.get("kind") == "run" and r["scenario"] == n]
+                ok = sum(d.get("birl_hmc_max_rhat", math.inf) <= HMC_RHAT_MAX
+                         and d.get("birl_hmc_min_ess", 0.0) >= HMC_ESS_MIN for d in seeds)
+                draws = max((d.get("birl_hmc_draws", 0.0) for d in seeds), default=0.0)
+                if n in SLOW_HMC_REASONS:
+                    text += f"; capped at {draws:.0f} draws per chain: {SLOW_HMC_REASONS[n]}"
+                else:
+                    text += f"; {ok} of {len(seeds)} seeds passed, at most {draws:.0f} draws per chain"
+            out.append(text + ")")
         else:
             key = method.replace("-", "_") + "_grad_norm"
             out.append(f"{n} (gradient {c.get(key, float('nan')):.1e})")
@@ -719,7 +742,8 @@ def report(
         + ". **Bayesian IRL by HMC** (`birl-hmc`): split rank-normalised R-hat and bulk ESS "
         f"(ArviZ) over {HMC_CHAINS} chains, on every coordinate of a non-terminal state; converged "
         f"when R-hat <= {HMC_RHAT_MAX:g} and ESS >= {HMC_ESS_MIN:g} everywhere. Each chain starts "
-        "at its own point of the box, adapts its leapfrog step (towards an acceptance of 0.8) and "
+        "at its own point of the box, adapts its leapfrog step (towards an acceptance of "
+        f"{HMC_TARGET_ACCEPT:g}) and "
         f"its diagonal mass matrix during {chains['warmup']} warm-up transitions, and draws "
         f"{chains['n_draws']} per round until it converges or reaches {chains['max_draws']} draws; "
         "scenarios with the same posterior (same source, demonstrations and temperature: the "
