@@ -388,6 +388,12 @@ def verdict_changes(old: list[dict], new: list[dict]) -> list[str]:
     return lines
 
 
+def _diag(d: dict, key: str, default: float) -> float:
+    """A run's diagnostic ``key``, ``default`` when missing (JSON writes infinity as None)."""
+    v = d.get(key)
+    return default if v is None else float(v)
+
+
 def _failure_reasons(results: list[dict], method: str, names: Sequence[str]) -> str:
     """``name (worst diagnostic over seeds; why)`` for each scenario where ``method`` failed."""
     conv = _convergence(results)
@@ -400,13 +406,15 @@ def _failure_reasons(results: list[dict], method: str, names: Sequence[str]) -> 
                     f"ESS {c.get(prefix + '_min_ess', float('nan')):.0f}")
             if method == "birl-hmc":
                 seeds = [r["diagnostics"] for r in results if r.get("kind") == "run" and r["scenario"] == n]
-                ok = sum(d.get("birl_hmc_max_rhat", math.inf) <= HMC_RHAT_MAX
-                         and d.get("birl_hmc_min_ess", 0.0) >= HMC_ESS_MIN for d in seeds)
-                draws = max((d.get("birl_hmc_draws", 0.0) for d in seeds), default=0.0)
+                ok = sum(_diag(d, "birl_hmc_max_rhat", math.inf) <= HMC_RHAT_MAX
+                         and _diag(d, "birl_hmc_min_ess", 0.0) >= HMC_ESS_MIN for d in seeds)
+                draws = max((_diag(d, "birl_hmc_draws", 0.0) for d in seeds), default=0.0)
                 if n in SLOW_HMC_REASONS:
                     text += f"; capped at {draws:.0f} draws per chain: {SLOW_HMC_REASONS[n]}"
-                else:
+                elif draws:
                     text += f"; {ok} of {len(seeds)} seeds passed, at most {draws:.0f} draws per chain"
+                else:
+                    text += f"; {ok} of {len(seeds)} seeds passed"
             out.append(text + ")")
         else:
             key = method.replace("-", "_") + "_grad_norm"

@@ -159,7 +159,8 @@ def test_the_summary_names_the_bayesian_rows_that_did_not_converge_with_their_wo
 
     text = bench.summary_text(results(False), figures="")
     # The worst over seeds: the largest R-hat, the smallest ESS.
-    assert "birl-hmc passes in 0 of 1 rows; not converged: opt-reversed (R-hat 1.03, ESS 349)" in text
+    assert ("birl-hmc passes in 0 of 1 rows; not converged: opt-reversed (R-hat 1.03, ESS 349; "
+            "0 of 2 seeds passed)") in text
     assert "best baseline mimic" in text  # left out of the ranking
     text = bench.summary_text(results(True), figures="", previous=results(False))
     assert "birl-hmc passes in 1 of 1 rows" in text and "best baseline birl-hmc" in text
