@@ -278,14 +278,23 @@ def _policy_walk_fit(ctx: RunContext) -> FittedReward:
         )
         pre = {"reward": res.reward, "max_rhat": res.max_rhat, "min_ess": res.min_ess,
                "acceptance_rate": res.acceptance_rate, "n_draws": res.n_draws}
-    if "error" in pre:
-        raise RuntimeError(f"PolicyWalk's chains failed: {pre['error']}")
-    rhat = pre["max_rhat"]
-    ctx.diagnostics["policy_walk_max_rhat"] = float("inf") if rhat is None else float(rhat)
-    ctx.diagnostics["policy_walk_min_ess"] = float(pre["min_ess"])
-    ctx.diagnostics["policy_walk_acceptance"] = float(pre["acceptance_rate"])
-    ctx.diagnostics["policy_walk_draws"] = float(pre["n_draws"])
+    _record_chains(ctx, pre, "PolicyWalk", "policy_walk")
     return FittedReward(np.asarray(pre["reward"], dtype=np.float64), None)
+
+
+def _record_chains(ctx: RunContext, pre: Mapping[str, Any], label: str, prefix: str) -> None:
+    """A posterior summary's diagnostics into ``ctx`` as ``{prefix}_max_rhat`` (infinite
+    when JSON gave None), ``_min_ess``, ``_acceptance``, ``_draws`` (and ``_divergent``
+    when the summary has it); a failed chain is an error."""
+    if "error" in pre:
+        raise RuntimeError(f"{label}'s chains failed: {pre['error']}")
+    rhat = pre["max_rhat"]
+    ctx.diagnostics[f"{prefix}_max_rhat"] = float("inf") if rhat is None else float(rhat)
+    ctx.diagnostics[f"{prefix}_min_ess"] = float(pre["min_ess"])
+    ctx.diagnostics[f"{prefix}_acceptance"] = float(pre["acceptance_rate"])
+    ctx.diagnostics[f"{prefix}_draws"] = float(pre["n_draws"])
+    if "n_divergent" in pre:
+        ctx.diagnostics[f"{prefix}_divergent"] = float(pre["n_divergent"])
 
 
 def _policy_walk_converged(d: Mapping[str, float]) -> bool:
@@ -321,14 +330,7 @@ def _birl_hmc_fit(ctx: RunContext) -> FittedReward:
         )
         pre = {"reward": res.reward, "max_rhat": res.max_rhat, "min_ess": res.min_ess,
                "acceptance_rate": res.acceptance_rate, "n_draws": res.n_draws, "n_divergent": res.n_divergent}
-    if "error" in pre:
-        raise RuntimeError(f"HMC's chains failed: {pre['error']}")
-    rhat = pre["max_rhat"]
-    ctx.diagnostics["birl_hmc_max_rhat"] = float("inf") if rhat is None else float(rhat)
-    ctx.diagnostics["birl_hmc_min_ess"] = float(pre["min_ess"])
-    ctx.diagnostics["birl_hmc_acceptance"] = float(pre["acceptance_rate"])
-    ctx.diagnostics["birl_hmc_draws"] = float(pre["n_draws"])
-    ctx.diagnostics["birl_hmc_divergent"] = float(pre["n_divergent"])
+    _record_chains(ctx, pre, "HMC", "birl_hmc")
     return FittedReward(np.asarray(pre["reward"], dtype=np.float64), None, float(pre.get("seconds", 0.0)))
 
 
