@@ -868,6 +868,7 @@ def report(
             ylabel="normalised suboptimality (true reward)",
             title="CliffWalking slip sweep: 0 = oracle, 1 = uniform",
             dashed=("uniform policy",),
+            legend_outside=True,
             path=out / f"transfer_slip_sweep{sfx}.png",
         )
 

@@ -529,6 +529,7 @@ def plot_curves(
     logx: bool = False,
     logy: bool = False,
     dashed: Sequence[str] = (),
+    legend_outside: bool = False,
     path: str | os.PathLike[str] | None = None,
 ) -> Figure:
     """Line plot of named curves (learning curves, error against N, time against S).
@@ -539,6 +540,7 @@ def plot_curves(
         xlabel, ylabel, title: labels.
         logx, logy: logarithmic axes.
         dashed: names drawn dashed (for instance the theoretical bounds).
+        legend_outside: the legend right of the axes (many curves: inside it hides some).
         path: if given, the PNG is written there and the figure closed.
 
     Returns:
@@ -546,7 +548,7 @@ def plot_curves(
     """
     if not curves:
         raise ValueError("curves must hold at least one curve, got none")
-    fig = _figure((5.2, 3.6))
+    fig = _figure((7.0 if legend_outside else 5.2, 3.6))
     ax = fig.subplots()
     for name, curve in curves.items():
         if len(curve) not in (2, 3):
@@ -566,7 +568,10 @@ def plot_curves(
     if title:
         ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    if legend_outside:
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
+    else:
+        ax.legend(fontsize=7)
     fig.tight_layout()
     if path is not None:
         save_figure(fig, path)

@@ -325,3 +325,17 @@ def test_error_bars_only_where_an_error_is_known():
     segments = [seg for coll in ax.collections for seg in coll.get_segments()]
     assert len(segments) == 1  # m1's error bar; m2's zero error draws nothing
     np.testing.assert_allclose(segments[0], [[-0.2, 0.3], [-0.2, 0.5]])
+
+
+def test_a_legend_outside_leaves_the_axes_clear():
+    x = np.linspace(0.0, 1.0, 5)
+    curves = {f"c{i}": (x, np.full(5, 1.0)) for i in range(8)}  # every curve where a legend sits
+    for outside in (False, True):
+        fig = plot_curves(curves, xlabel="q", ylabel="y", legend_outside=outside)
+        fig.canvas.draw()
+        ax = fig.axes[0]
+        legend = ax.get_legend().get_window_extent()
+        axes = ax.get_window_extent()
+        assert bool(legend.x0 >= axes.x1) == outside
+        # Nothing cut off: the legend stays inside the figure.
+        assert legend.x1 <= fig.bbox.x1 + 1
